@@ -1,0 +1,188 @@
+"""The articulated fish in MuJoCo, shared by every fidelity: model, joint servo, stepping, state, render.
+
+The servo is Eq. 7 of the paper with the robot's limits, built from MuJoCo elements so that it is
+integrated implicitly (an explicit -kd*qdot in Python diverges at dt = 0.004 s, DESIGN.md §2): each
+position actuator applies clip(kp (q_des - q), +-kd*omega_max) and the joint's own damping applies
+-kd*qdot, so
+
+    tau = kd * (clip((kp/kd) (q_des - q), +-omega_max) - qdot),
+
+which equals Eq. 7, kp (q_des - q) - kd qdot, away from saturation and drives a joint at no more than
+omega_max (300 deg/s) when it is far from its target. Targets are clipped to the +-60 deg range.
+
+A fidelity subclasses `FishBody` and says what the fluid does: MuJoCo's own fluid model
+(`fidelity.mujoco_fluid`) or hydrodynamic wrenches applied per physics step (the LBM fidelity).
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+from pathlib import Path
+
+import mujoco
+import numpy as np
+
+from fidelity.base import FishPhysics, FishState, substep_count
+
+FISH_XML = Path(__file__).resolve().parents[1] / "xml" / "fish.xml"
+N_LINKS = 6
+N_JOINTS = 5
+
+
+@dataclass(frozen=True)
+class ServoConfig:
+    """Joint servo and limits (SI units)."""
+
+    kp: float = 5.0  # N*m/rad, proportional gain of Eq. 7
+    kd: float = 0.2  # N*m*s/rad, derivative gain of Eq. 7 (the joint damping)
+    max_speed: float = math.radians(300.0)  # rad/s, joint velocity limit
+    joint_range: float = math.radians(60.0)  # rad, symmetric joint range
+    armature: float = 1e-4  # kg*m^2, rotor inertia added to each joint (numerical stability)
+
+
+@dataclass(frozen=True)
+class Overlay:
+    """Markers drawn into a rendered frame (world frame, m / rad)."""
+
+    trail: np.ndarray | None = None  # (N, 2) centre-of-mass trail
+    target_direction: float | None = None  # rad, escape direction, drawn as an arrow
+    target_origin: tuple[float, float] = (0.0, 0.0)  # m, where the arrow starts
+
+
+def wrap_angle(angle: float) -> float:
+    """Wrap an angle (rad) to (-pi, pi]."""
+    wrapped = math.remainder(angle, 2.0 * math.pi)
+    return math.pi if wrapped == -math.pi else wrapped
+
+
+class FishBody(FishPhysics):
+    """MuJoCo articulated fish with the shared servo; subclasses configure the fluid.
+
+    `_configure(spec)` edits the MJCF spec before compiling (fluid parameters); `_advance(n)` advances
+    n physics steps (default: MuJoCo alone).
+    """
+
+    n_joints = N_JOINTS
+
+    def __init__(self, servo: ServoConfig = ServoConfig(), control_dt: float = 0.02,
+                 physics_dt: float = 0.004, xml_path: str | Path = FISH_XML):
+        self.servo = servo
+        spec = mujoco.MjSpec.from_file(str(xml_path))
+        spec.option.timestep = physics_dt
+        for joint in spec.joints:
+            if joint.name.startswith("j"):
+                joint.damping[0] = servo.kd
+                joint.armature = servo.armature
+                joint.range = [-servo.joint_range, servo.joint_range]
+        for act in spec.actuators:
+            act.gainprm[0] = servo.kp
+            act.biasprm[1] = -servo.kp
+            act.forcerange = [-servo.kd * servo.max_speed, servo.kd * servo.max_speed]
+            act.ctrlrange = [-servo.joint_range, servo.joint_range]
+        self._configure(spec)
+        self.model = spec.compile()
+        self.data = mujoco.MjData(self.model)
+        self.physics_dt = float(self.model.opt.timestep)
+        self.control_dt = control_dt
+        self.n_substeps = substep_count(control_dt, self.physics_dt)
+        self._link_ids = np.array([self.model.body(f"link{i}").id for i in range(N_LINKS)])
+        self._root = int(self._link_ids[0])
+        self._renderers: dict[tuple[int, int], mujoco.Renderer] = {}
+        self.reset()
+
+    # -- hooks for the fidelities -------------------------------------------------------------------
+    def _configure(self, spec: mujoco.MjSpec) -> None:
+        """Edit the spec before compiling (fluid model). Default: no fluid at all."""
+        spec.option.density = 0.0
+        spec.option.viscosity = 0.0
+
+    def _advance(self, n: int) -> None:
+        """Advance n physics steps with the current controls."""
+        mujoco.mj_step(self.model, self.data, nstep=n)
+
+    # -- FishPhysics --------------------------------------------------------------------------------
+    def reset(self, seed: int | None = None, heading: float = 0.0) -> FishState:
+        """Straight and at rest with the nose at the origin, head along `heading` (rad, world)."""
+        mujoco.mj_resetData(self.model, self.data)
+        self.data.qpos[2] = heading
+        mujoco.mj_forward(self.model, self.data)
+        return self.state()
+
+    def step(self, joint_targets: np.ndarray) -> FishState:
+        targets = np.asarray(joint_targets, dtype=np.float64)
+        if targets.shape != (N_JOINTS,):
+            raise ValueError(f"joint_targets must have shape ({N_JOINTS},), got {targets.shape}")
+        if not np.all(np.isfinite(targets)):
+            raise ValueError(f"joint_targets contain NaN or inf: {targets}; pass finite angles in rad")
+        limit = self.servo.joint_range
+        self.data.ctrl[:] = np.clip(targets, -limit, limit)
+        self._advance(self.n_substeps)
+        mujoco.mj_forward(self.model, self.data)
+        if not (np.all(np.isfinite(self.data.qpos)) and np.all(np.isfinite(self.data.qvel))):
+            raise RuntimeError(f"MuJoCo state became non-finite at t = {self.data.time:.3f} s "
+                               f"(qvel = {self.data.qvel}); the physics diverged")
+        return self.state()
+
+    def state(self) -> FishState:
+        d = self.data
+        mujoco.mj_subtreeVel(self.model, d)
+        quat = d.xquat[self._link_ids].copy()
+        return FishState(
+            time=float(d.time),
+            com_pos=d.subtree_com[self._root, :2].copy(),
+            com_vel=d.subtree_linvel[self._root, :2].copy(),
+            head_pos=d.xpos[self._root, :2].copy(),
+            heading=wrap_angle(float(d.qpos[2])),
+            yaw_rate=float(d.qvel[2]),
+            joint_pos=d.qpos[3:3 + N_JOINTS].copy(),
+            joint_vel=d.qvel[3:3 + N_JOINTS].copy(),
+            link_pos=d.xpos[self._link_ids].copy(),
+            link_quat=quat,
+        )
+
+    def render(self, width: int = 640, height: int = 480, camera: str = "top",
+               overlay: Overlay | None = None) -> np.ndarray:
+        """RGB frame (height, width, 3) from the named camera ("top" tracking or "angled")."""
+        key = (width, height)
+        if key not in self._renderers:
+            renderer = mujoco.Renderer(self.model, height=height, width=width)
+            renderer.scene.flags[mujoco.mjtRndFlag.mjRND_SHADOW] = False
+            renderer.scene.flags[mujoco.mjtRndFlag.mjRND_REFLECTION] = False
+            self._renderers[key] = renderer
+        renderer = self._renderers[key]
+        renderer.update_scene(self.data, camera=camera)
+        if overlay is not None:
+            _draw_overlay(renderer.scene, overlay)
+        return renderer.render()
+
+    def close(self) -> None:
+        for renderer in self._renderers.values():
+            renderer.close()
+        self._renderers.clear()
+
+
+def _add_geom(scene: mujoco.MjvScene, geom_type: int, size, pos, mat, rgba) -> mujoco.MjvGeom | None:
+    if scene.ngeom >= scene.maxgeom:
+        return None
+    geom = scene.geoms[scene.ngeom]
+    mujoco.mjv_initGeom(geom, geom_type, np.asarray(size, float), np.asarray(pos, float),
+                        np.asarray(mat, float).ravel(), np.asarray(rgba, np.float32))
+    scene.ngeom += 1
+    return geom
+
+
+def _draw_overlay(scene: mujoco.MjvScene, overlay: Overlay, z: float = 0.08) -> None:
+    """Centre-of-mass trail as small spheres and the target direction as an arrow, above the fish."""
+    eye = np.eye(3)
+    if overlay.trail is not None:
+        for x, y in np.asarray(overlay.trail)[-400:]:
+            _add_geom(scene, mujoco.mjtGeom.mjGEOM_SPHERE, [0.004, 0, 0], [x, y, z], eye, [1, 1, 1, 0.8])
+    if overlay.target_direction is not None:
+        ox, oy = overlay.target_origin
+        start = np.array([ox, oy, z])
+        end = start + 0.3 * np.array([math.cos(overlay.target_direction),
+                                      math.sin(overlay.target_direction), 0.0])
+        geom = _add_geom(scene, mujoco.mjtGeom.mjGEOM_ARROW, [0.01, 0.01, 0.3], start, eye, [0.1, 1, 0.2, 1])
+        if geom is not None:
+            mujoco.mjv_connector(geom, mujoco.mjtGeom.mjGEOM_ARROW, 0.01, start, end)

@@ -1,0 +1,126 @@
+"""Schäfer & Turek (1996) cylinder benchmark, cylinder as an immersed boundary (D2Q9).
+
+Channel [0, 2.2] × [0, 0.41] m with no-slip walls, cylinder D = 0.1 m centred at (0.2, 0.2) m, parabolic
+inflow of mean speed U = Re ν / D (ν = 1e-3 m²/s; Re = 20 is test 2D-1 with U_max = 0.3 m/s, Re = 100 is
+2D-2), pressure outlet. C_D = 2 F_x / (ρ U² D), C_L = 2 F_y / (ρ U² D), per unit depth.
+
+Grid: cell (i, j) is centred at ((i + ½) dx, (j + ½) dx) m, so the halfway bounce-back walls lie exactly
+on y = 0 and y = 0.41 and the inlet on x = 0. `resolution` is cells per D; the lattice mean speed is
+`u_lattice` (acoustic scaling: Mach fixed, τ grows with resolution).
+
+Markers: circle with spacing ≈ dx, retracted inwards by `retraction`·dx (default 0.3, Breugem 2012)
+to compensate the thickening of a diffuse-interface body; not tuned to this benchmark.
+
+Re = 20: C_D and C_L are averaged over the last 20 % of `duration`; Re = 100: max C_D, max C_L and the
+Strouhal number of the lift over the second half. The full C_D(t), C_L(t) history of every run is
+written to out/cylinder_re<Re>_n<resolution>.csv.
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import numpy as np
+
+from fidelity.lbm import boundary as bc
+from fidelity.lbm import geometry
+from fidelity.lbm.cases import register, row
+from fidelity.lbm.cases.ib_flow import run_with_forces, tail_mean, write_history
+from fidelity.lbm.immersed import ImmersedBoundary
+from fidelity.lbm.solver import LBMSolver
+from fidelity.lbm.units import Units
+
+H, LENGTH, D, XC, YC, NU = 0.41, 2.2, 0.1, 0.2, 0.2, 1.0e-3
+# Schäfer & Turek (1996): reference value and accepted band per quantity
+REFERENCE = {
+    20: {"C_D": (5.5795, 5.50, 5.66), "C_L": (0.01062, 0.0095, 0.0117)},   # 2D-1 (bands of issue 3)
+    100: {"C_D max": (3.23, 3.22, 3.24), "C_L max": (1.0, 0.99, 1.01), "St": (0.30, 0.295, 0.305)},  # 2D-2
+}
+FULL_RESOLUTIONS = (10, 20, 40)
+QUICK_RESOLUTION = 10
+
+
+def channel(resolution: int, re: float, u_lattice: float, retraction: float, kernel: str, iterations: int,
+            collision: str):
+    """Solver, immersed boundary, units and the coefficient scale (½ ρ U² D, lattice) of one run."""
+    if resolution < 4 or (resolution * 41) % 100:
+        raise ValueError(f"resolution {resolution} cells per D must be >= 4 and make 0.41 m a whole number "
+                         "of cells (a multiple of 10 works)")
+    dx = D / resolution
+    u_mean = re * NU / D
+    units = Units.from_speed(dx, u_mean, lattice_speed=u_lattice, nu=NU, rho=1.0)
+    units.check_mach(1.5 * u_mean)
+    nx, ny = round(LENGTH / dx), round(H / dx)
+    y = (np.arange(ny) + 0.5) * dx
+    profile = np.zeros((ny, 2))
+    profile[:, 0] = units.velocity_to_lattice(1.5 * u_mean) * 4 * y * (H - y) / H**2
+    faces = {"x-": bc.Face("velocity_inlet"), "x+": bc.Face("outflow"),
+             "y-": "bounce_back", "y+": "bounce_back"}
+    solver = LBMSolver((nx, ny), lattice="D2Q9", nu=units.nu_lattice, collision=collision, smagorinsky=None,
+                       boundaries=bc.Boundaries(faces=faces))
+    solver.set_wall_velocity("x-", profile)
+    solver.initialize(1.0, np.broadcast_to(profile, (nx, ny, 2)))
+    centre = (XC / dx - 0.5, YC / dx - 0.5)
+    markers = geometry.circle(centre, resolution / 2, 1.0, retraction=retraction)
+    ib = ImmersedBoundary(solver, markers, kernel=kernel, iterations=iterations)
+    scale = 0.5 * units.velocity_to_lattice(u_mean) ** 2 * resolution
+    return solver, ib, units, scale
+
+
+def strouhal(t: np.ndarray, signal: np.ndarray, u: float, d: float) -> float:
+    """f d / u from the mean period between upward zero crossings of signal − mean (nan if < 2)."""
+    s = signal - signal.mean()
+    up = np.flatnonzero((s[:-1] < 0) & (s[1:] >= 0))
+    if len(up) < 3:
+        return float("nan")
+    tc = t[up] - s[up] * (t[up + 1] - t[up]) / (s[up + 1] - s[up])
+    return float(d / (u * np.mean(np.diff(tc))))
+
+
+def measure(resolution: int, re: float, duration: float, out: Path, u_lattice: float = 0.04,
+            retraction: float = geometry.BREUGEM_RETRACTION, kernel: str = "roma3", iterations: int = 3,
+            collision: str = "regularized") -> dict:
+    """Run one resolution; returns the measured quantities and writes the force history."""
+    solver, ib, units, scale = channel(resolution, re, u_lattice, retraction, kernel, iterations, collision)
+    steps = units.steps(duration)
+    n, coeff = run_with_forces(solver, ib, steps, scale, every=max(1, steps // 4000))
+    t = n * units.dt
+    write_history(Path(out) / f"cylinder_re{re:g}_n{resolution}.csv",
+                  {"t_s": t, "C_D": coeff[:, 0], "C_L": coeff[:, 1]})
+    if re == 20:
+        cd, cl = tail_mean(coeff, 0.2)
+        return {"C_D": cd, "C_L": cl}
+    half = t >= t[-1] / 2
+    return {"C_D max": coeff[half, 0].max(), "C_L max": coeff[half, 1].max(),
+            "St": strouhal(t[half], coeff[half, 1], re * NU / D, D)}
+
+
+@register("cylinder")
+def run(quick: bool, out: Path, re: float = 20, duration: float | None = None, resolution: int | None = None,
+        **options) -> list[dict]:
+    """Schäfer–Turek 2D-1 (re=20) or 2D-2 (re=100); rows for the finest resolution and the trend.
+
+    options: u_lattice, retraction, kernel, iterations, collision (see `measure`).
+    """
+    if re not in REFERENCE:
+        raise ValueError(f"no reference numbers for re={re}; use re=20 (2D-1) or re=100 (2D-2)")
+    resolutions = [int(resolution)] if resolution else [QUICK_RESOLUTION] if quick else list(FULL_RESOLUTIONS)
+    if duration is None:
+        duration = (4.0 if quick else 8.0) if re == 20 else 12.0
+    results = [measure(n, re, duration, out, **options) for n in resolutions]
+    rows = []
+    finest = resolutions[-1]
+    for name, (ref, lo, hi) in REFERENCE[re].items():
+        value = results[-1][name]
+        trend = ", ".join(f"N={n}: {r[name]:.5g}" for n, r in zip(resolutions, results, strict=True))
+        rows.append(row("cylinder", f"{name} Re={re:g} ({finest} cells/D)", ref, value,
+                        passed=bool(lo <= value <= hi), note=f"band {lo}-{hi}; {trend}"))
+    for k in range(len(resolutions) - 1):
+        ref, lo, hi = REFERENCE[re]["C_D" if re == 20 else "C_D max"]
+        name = "C_D" if re == 20 else "C_D max"
+        err, finer = abs(results[k][name] - ref), abs(results[k + 1][name] - ref)
+        rows.append(row("cylinder", f"{name} Re={re:g} ({resolutions[k]} cells/D)", ref, results[k][name],
+                        passed=bool(finer < err),
+                        note=f"trend: error {err / ref:.2%} here, {finer / ref:.2%} at "
+                             f"{resolutions[k + 1]} cells/D"))
+    return rows

@@ -1,0 +1,59 @@
+"""Shared pieces of the immersed-boundary validation cases: the stepping loop with force recording,
+time averages and the history files.
+
+Forces are recorded in lattice units and turned into coefficients by the caller's `scale`
+(C = F / scale, e.g. scale = ½ ρ U² D in 2-D).
+"""
+
+from __future__ import annotations
+
+import csv
+from collections.abc import Callable
+from pathlib import Path
+
+import numpy as np
+
+from fidelity.lbm.immersed import ImmersedBoundary
+
+
+def run_with_forces(solver, ib: ImmersedBoundary, steps: int, scale: float, every: int = 10,
+                    move: Callable[[int], None] | None = None) -> tuple[np.ndarray, np.ndarray]:
+    """Advance `steps` IB-coupled steps; returns (step numbers, coefficients (k, dim)) every `every` steps.
+
+    move(step): optional hook called before each apply() (e.g. `ib.set_markers` for a moving body).
+    The coefficient is the force of the fluid on body 0 from its markers divided by `scale`; the
+    internal-fluid term is zero for the steady rigid motions these cases use (fixed or constant speed).
+    """
+    if hasattr(solver, "force_box"):
+        solver.force_box = ib.box()
+    rec_steps, rec = [], []
+    for n in range(1, steps + 1):
+        if move is not None:
+            move(n)
+            if hasattr(solver, "force_box"):
+                solver.force_box = ib.box()
+        ib.apply()
+        solver.step()
+        if n % every == 0 or n == steps:
+            force, _ = ib.body_wrench()
+            rec_steps.append(n)
+            rec.append(force[0] / scale)
+    return np.array(rec_steps), np.array(rec)
+
+
+def tail_mean(values: np.ndarray, fraction: float) -> np.ndarray:
+    """Mean over the last `fraction` of the samples (axis 0)."""
+    k = max(1, int(round(len(values) * fraction)))
+    return values[-k:].mean(axis=0)
+
+
+def write_history(path: Path, columns: dict[str, np.ndarray]) -> Path:
+    """CSV with one column per entry (equal lengths); returns the path."""
+    path.parent.mkdir(parents=True, exist_ok=True)
+    names = list(columns)
+    with path.open("w", newline="") as fh:
+        w = csv.writer(fh)
+        w.writerow(names)
+        for values in zip(*(columns[n] for n in names), strict=True):
+            w.writerow([f"{v:.8g}" for v in values])
+    return path

@@ -1,0 +1,90 @@
+"""Collision operators in lattice units, written once for any velocity set and for scalars or lane vectors.
+
+- "bgk": single relaxation time, f' = f - omega (f - f_eq) + (1 - omega/2) S (for validation).
+- "regularized": the non-equilibrium part is projected onto its Hermite moments up to second order before
+  relaxation (Latt & Chopard 2006), f' = f_eq + (1 - omega) f_neq^(1,2) + (1 - omega/2) S, which removes the
+  ghost modes that make BGK blow up at low viscosity. With Guo forcing f_neq has the first-order moment
+  -F/2, which must be kept (w_i 3 c_i.(-F/2)) or the fluid receives only (3 - omega)/2 of the force.
+Smagorinsky LES (optional, constant C): the relaxation time follows the local strain from the
+non-equilibrium stress Pi, tau = (tau0 + sqrt(tau0^2 + 18 sqrt(2) C^2 |Pi| / rho)) / 2 (Hou et al. 1996).
+Forcing: Guo et al. (2002); the velocity passed in already includes half the force, u = (sum c f + F/2)/rho,
+and S_i = w_i [3 (c_i - u).F + 9 (c_i.u)(c_i.F)].
+All populations are shifted (g = f - w), see lattice.py.
+"""
+
+import math
+
+import taichi as ti
+
+from fidelity.lbm.lattice import dot_c, equilibrium
+
+OPERATORS = ("bgk", "regularized")
+
+
+def check_operator(name: str) -> str:
+    """Validate a collision operator name."""
+    if name not in OPERATORS:
+        raise ValueError(f"unknown collision operator {name!r}; choose one of {OPERATORS}")
+    return name
+
+
+def needs_stress(op: str, smagorinsky: float) -> bool:
+    """Whether the operator needs the non-equilibrium stress Pi (regularization or LES)."""
+    return op == "regularized" or smagorinsky > 0.0
+
+
+def _pairs(dim: int) -> list[tuple[int, int]]:
+    return [(a, b) for a in range(dim) for b in range(a, dim)]
+
+
+@ti.func
+def collide(lat: ti.template(), op: ti.template(), tau0: ti.template(), smagorinsky: ti.template(), g, drho, u,
+            force: ti.template()):
+    """Post-collision shifted populations. tau0: molecular relaxation time (Python float);
+    smagorinsky: constant C or 0.0 (Python float); force: list of dim components, or [] for no force."""
+    geq = equilibrium(lat, drho, u)
+    neq = [g[i] - geq[i] for i in ti.static(range(lat.q))]
+    pairs = ti.static(_pairs(lat.dim))
+    pi = [neq[0] * 0.0 for _ in ti.static(pairs)]
+    if ti.static(needs_stress(op, smagorinsky)):
+        for k in ti.static(range(len(pairs))):
+            a, b = ti.static(pairs[k])
+            for i in ti.static(range(lat.q)):
+                cc = ti.static(int(lat.c[i][a] * lat.c[i][b]))
+                if ti.static(cc == 1):
+                    pi[k] += neq[i]
+                elif ti.static(cc == -1):
+                    pi[k] -= neq[i]
+    omega = neq[0] * 0.0 + 1.0 / tau0
+    if ti.static(smagorinsky > 0.0):
+        norm2 = pi[0] * 0.0
+        for k in ti.static(range(len(pairs))):
+            a, b = ti.static(pairs[k])
+            norm2 += pi[k] * pi[k] * (1.0 if a == b else 2.0)
+        coef = ti.static(18.0 * math.sqrt(2.0) * smagorinsky**2)
+        tau = 0.5 * (tau0 + ti.sqrt(tau0 * tau0 + coef * ti.sqrt(norm2) / (1.0 + drho)))
+        omega = 1.0 / tau
+    out = [g[i] for i in ti.static(range(lat.q))]
+    for i in ti.static(range(lat.q)):
+        if ti.static(op == "bgk"):
+            out[i] = g[i] - omega * neq[i]
+        else:
+            proj = neq[0] * 0.0
+            for k in ti.static(range(len(pairs))):
+                a, b = ti.static(pairs[k])
+                h = ti.static(float(lat.c[i][a] * lat.c[i][b]) - (1.0 / 3.0 if a == b else 0.0))
+                if ti.static(h != 0.0):
+                    proj += (h * (1.0 if a == b else 2.0)) * pi[k]
+            if ti.static(len(force) > 0):  # first-order part of f_neq: sum c f_neq = -F/2 (Guo)
+                proj -= (1.0 / 3.0) * dot_c(lat, i, force)
+            out[i] = geq[i] + (1.0 - omega) * (ti.static(4.5 * float(lat.w[i])) * proj)
+    if ti.static(len(force) > 0):
+        uf = u[0] * force[0]
+        for a in ti.static(range(1, lat.dim)):
+            uf += u[a] * force[a]
+        for i in ti.static(range(lat.q)):
+            wi = ti.static(float(lat.w[i]))
+            cf = dot_c(lat, i, force)
+            cu = dot_c(lat, i, u)
+            out[i] += (1.0 - 0.5 * omega) * (wi * (3.0 * (cf - uf) + 9.0 * cu * cf))
+    return out

@@ -1,0 +1,45 @@
+# SAC presets for `python -m training.pretrain` (and the defaults of `transfer.finetune`).
+# Any key can be overridden with --config FILE (same structure) or the CLI flags.
+#
+# paper: Table I of the paper, one env, one gradient step per env step (~2.5-3 h for 1e6 steps on 2 cores).
+# fast:  the same SAC, but 8 envs stepped together and one gradient step per 8 env steps (0.125 updates
+#        per sample); MuJoCo samples are cheap, gradient updates are not (see README, "Pretraining speed").
+paper:
+  total_steps: 1000000
+  n_envs: 1
+  net_arch: [256, 256]          # actor 17-256-256-5 (tanh-squashed), critics 22-256-256-1
+  torch_threads: 1             # 2 threads gained little alone and collapsed under load on 2 cores
+  sac:
+    gamma: 0.99
+    buffer_size: 1000000
+    batch_size: 256
+    learning_rate: 0.0003
+    tau: 0.005
+    train_freq: 1
+    gradient_steps: 1
+    target_entropy: -3.0
+    ent_coef: auto
+    learning_starts: 1000
+  eval_every: 10000             # env steps between deterministic evaluations
+  eval_directions: 12           # escape directions, evenly spaced over [-180, 180) deg
+  checkpoint_every: 50000       # env steps between checkpoints (model + replay buffer)
+
+fast:
+  total_steps: 1000000
+  n_envs: 8
+  net_arch: [256, 256]
+  torch_threads: 1             # 2 threads gained little alone and collapsed under load on 2 cores
+  sac:
+    gamma: 0.99
+    buffer_size: 1000000
+    batch_size: 256
+    learning_rate: 0.0003
+    tau: 0.005
+    train_freq: 1                # one vectorized step = n_envs env steps
+    gradient_steps: 1
+    target_entropy: -3.0
+    ent_coef: auto
+    learning_starts: 2000
+  eval_every: 10000
+  eval_directions: 12
+  checkpoint_every: 50000

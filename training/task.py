@@ -1,0 +1,126 @@
+"""The C-start fast-start task of the paper: observation (Eq. 5), action scaling, two-stage reward (Eqs. 1-4).
+
+Reads `FishState` only, so it is the same for every fidelity.
+
+Stages. Stage I (turning) rewards the reduction of the heading error phi = wrap(escape - heading):
+r_I = w1 (|phi_{t-1}| - |phi_t|). The fish enters Stage II (acceleration) on the first control step at
+which phi changes sign through zero (phi_t * phi_{t-1} < 0 and |phi_t| + |phi_{t-1}| < pi, so that a
+jump across +-pi behind the fish is not a crossing); that step is still rewarded as Stage I. Stage II
+rewards r_II = w2 (v . p) with v the centre-of-mass velocity (m/s) and p the unit escape direction
+(world frame). Every step pays -w0 |Jdot|^2 (rad/s), and the last step adds w3 (X_T - X_0) . p with
+X the centre-of-mass position (m).
+
+Observation (17 values, float32, SI units):
+    [0:2]   p, unit escape direction in the head frame (x forward, y to the left)
+    [2]     omega, yaw rate of the head link, rad/s
+    [3:5]   v, centre-of-mass velocity in the head frame, m/s
+    [5:10]  J, joint angles head to tail, rad
+    [10:15] Jdot, joint velocities, rad/s
+    [15]    tau, stage-time progress in [0, 1]: t / T_max in Stage I; in Stage II
+            (t - t_switch) / (T_max - t_switch), which reaches 1 at the episode's end
+    [16]    sigma, stage flag: 0 in Stage I, 1 in Stage II
+Action: 5 values in [-1, 1] scaled to joint targets a * 60 deg (clipped to [-1, 1] first).
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from fidelity.base import FishState
+from fidelity.body import wrap_angle
+
+OBS_SIZE = 17
+ACTION_SIZE = 5
+
+
+@dataclass(frozen=True)
+class RewardWeights:
+    """[w0, w1, w2, w3] of Eqs. 1-4 (paper: 0.005, 5, 10, 10)."""
+
+    w0: float = 0.005  # joint-velocity penalty, per (rad/s)^2
+    w1: float = 5.0  # Stage I heading-error reduction, per rad
+    w2: float = 10.0  # Stage II velocity along the escape direction, per m/s
+    w3: float = 10.0  # terminal displacement along the escape direction, per m
+
+
+@dataclass(frozen=True)
+class TaskConfig:
+    weights: RewardWeights = field(default_factory=RewardWeights)
+    max_steps: int = 50  # T_max, control steps per episode
+    joint_range: float = math.radians(60.0)  # rad, action +-1 maps to +-joint_range
+
+
+class FastStartTask:
+    """Tracks one episode: stage, reward terms, observation."""
+
+    def __init__(self, config: TaskConfig = TaskConfig()):
+        self.config = config
+        self.reset_episode(None, 0.0)
+
+    def reset_episode(self, state: FishState | None, escape_direction: float) -> None:
+        """Start an episode from `state` towards `escape_direction` (rad, world)."""
+        self.escape_direction = wrap_angle(escape_direction)
+        self.p = np.array([math.cos(self.escape_direction), math.sin(self.escape_direction)])
+        self.steps = 0
+        self.stage = 1
+        self.switch_step: int | None = None
+        self.start_com = None if state is None else state.com_pos.copy()
+        self.phi = 0.0 if state is None else self.heading_error(state)
+
+    def heading_error(self, state: FishState) -> float:
+        """phi (rad): escape direction minus head heading, wrapped to (-pi, pi]."""
+        return wrap_angle(self.escape_direction - state.heading)
+
+    def action_to_targets(self, action: np.ndarray) -> np.ndarray:
+        """Normalized action in [-1, 1]^5 -> joint targets (rad). NaN/inf raise ValueError."""
+        a = np.asarray(action, dtype=np.float64)
+        if a.shape != (ACTION_SIZE,):
+            raise ValueError(f"action must have shape ({ACTION_SIZE},), got {a.shape}")
+        if not np.all(np.isfinite(a)):
+            raise ValueError(f"action contains NaN or inf: {a}; actions must be finite values in [-1, 1]")
+        return np.clip(a, -1.0, 1.0) * self.config.joint_range
+
+    def update(self, state: FishState) -> tuple[float, dict]:
+        """Advance the episode by one control step that ended in `state`; return (reward, terms)."""
+        w = self.config.weights
+        self.steps += 1
+        phi = self.heading_error(state)
+        r_turn = r_accel = r_terminal = 0.0
+        if self.stage == 1:
+            r_turn = w.w1 * (abs(self.phi) - abs(phi))
+            if phi * self.phi < 0 and abs(phi) + abs(self.phi) < math.pi:
+                self.stage, self.switch_step = 2, self.steps
+        else:
+            r_accel = w.w2 * float(state.com_vel @ self.p)
+        r_penalty = -w.w0 * float(state.joint_vel @ state.joint_vel)
+        if self.done:
+            r_terminal = w.w3 * float((state.com_pos - self.start_com) @ self.p)
+        self.phi = phi
+        terms = {"r_turn": r_turn, "r_accel": r_accel, "r_penalty": r_penalty, "r_terminal": r_terminal,
+                 "phi": phi, "stage": self.stage, "stage_switch_step": self.switch_step}
+        return r_turn + r_accel + r_penalty + r_terminal, terms
+
+    @property
+    def done(self) -> bool:
+        return self.steps >= self.config.max_steps
+
+    def stage_progress(self) -> float:
+        t_max = self.config.max_steps
+        if self.stage == 1:
+            return self.steps / t_max
+        return (self.steps - self.switch_step) / max(t_max - self.switch_step, 1)
+
+    def observe(self, state: FishState) -> np.ndarray:
+        """The 17-value observation of Eq. 5 (layout in the module docstring)."""
+        obs = np.empty(OBS_SIZE, dtype=np.float32)
+        obs[0:2] = state.body_frame(self.p)
+        obs[2] = state.yaw_rate
+        obs[3:5] = state.body_frame(state.com_vel)
+        obs[5:10] = state.joint_pos
+        obs[10:15] = state.joint_vel
+        obs[15] = self.stage_progress()
+        obs[16] = 0.0 if self.stage == 1 else 1.0
+        return obs

@@ -56,6 +56,11 @@ def wrap_angle(angle: float) -> float:
     return math.pi if wrapped == -math.pi else wrapped
 
 
+def all_finite(x: np.ndarray) -> bool:
+    """True when no entry of the 1-D array is NaN or inf (one dot product: cheap for small arrays)."""
+    return math.isfinite(float(np.dot(x, x)))
+
+
 class FishBody(FishPhysics):
     """MuJoCo articulated fish with the shared servo; subclasses configure the fluid.
 
@@ -113,13 +118,13 @@ class FishBody(FishPhysics):
         targets = np.asarray(joint_targets, dtype=np.float64)
         if targets.shape != (N_JOINTS,):
             raise ValueError(f"joint_targets must have shape ({N_JOINTS},), got {targets.shape}")
-        if not np.all(np.isfinite(targets)):
+        if not all_finite(targets):
             raise ValueError(f"joint_targets contain NaN or inf: {targets}; pass finite angles in rad")
         limit = self.servo.joint_range
-        self.data.ctrl[:] = np.clip(targets, -limit, limit)
+        self.data.ctrl[:] = np.minimum(np.maximum(targets, -limit), limit)
         self._advance(self.n_substeps)
         mujoco.mj_forward(self.model, self.data)
-        if not (np.all(np.isfinite(self.data.qpos)) and np.all(np.isfinite(self.data.qvel))):
+        if not (all_finite(self.data.qpos) and all_finite(self.data.qvel)):
             raise RuntimeError(f"MuJoCo state became non-finite at t = {self.data.time:.3f} s "
                                f"(qvel = {self.data.qvel}); the physics diverged")
         return self.state()

@@ -1,12 +1,16 @@
 """Calibrate the baseline C-start in the MuJoCo fidelity: tune its parameters for accurate turns.
 
     python -m models.calibrate_baseline [--fluid-model inertia] [--directions 15:165:15] [--trials 2]
-        [--seed 1] [--maxiter 25] [--out models/baseline.yaml] [--record docs/baseline_calibration.md]
+        [--seed 1] [--maxiter 20] [--out models/baseline.yaml] [--record docs/baseline_calibration.md]
 
-Objective (deg): mean over directions of the steady-state direction error (transfer.metrics, from the
-velocity direction, mean over the last 0.2 s), plus half the worst direction's error, averaged over
-`--trials` trials per direction. The trials use the evaluation protocol's ±2° heading jitter with a
-calibration seed of their own, so `transfer.evaluate` (default seed 0) does not score the tuned trials.
+Objective (deg), over `--trials` trials per direction: the mean over directions of the steady-state
+direction error (transfer.metrics: velocity direction, mean over the last 0.2 s) plus half the worst
+direction's; plus `NO_TURN_PENALTY_DEG` times the fraction of trials whose head never reached the target
+direction (Stage I is meant to end by heading feedback, as in the paper's baseline); minus
+`DISPLACEMENT_CREDIT_DEG_PER_BL` times the mean displacement along the goal (so that a controller that
+points the right way but does not move is not preferred). The trials use the evaluation protocol's
+±2° heading jitter with a calibration seed of their own, so `transfer.evaluate` (default seed 0) does not
+score the tuned trials.
 Optimizer: scipy's differential evolution (seeded, deterministic) over the box `BOUNDS`.
 Writes the parameters and the calibration record to --out (YAML) and a Markdown record to --record.
 """
@@ -51,9 +55,17 @@ def params_from_vector(x: np.ndarray) -> BaselineParams:
     return BaselineParams(**{k: tuple(v) if isinstance(v, list) else v for k, v in values.items()})
 
 
+NO_TURN_PENALTY_DEG = 20.0
+DISPLACEMENT_CREDIT_DEG_PER_BL = 20.0
+
+
 def objective(results) -> float:
+    """Calibration cost in degrees (see the module docstring)."""
     s = summary(results)["baseline"]
-    return s["mean"] + 0.5 * s["worst"]
+    no_turn = np.mean([not r.metrics["stage1_completed"] for r in results])
+    displacement = np.mean([r.metrics["displacement_bl"] for r in results])
+    error = s["mean"] + 0.5 * s["worst"]
+    return error + NO_TURN_PENALTY_DEG * no_turn - DISPLACEMENT_CREDIT_DEG_PER_BL * displacement
 
 
 def calibrate(env: gym.Env, directions: list[float], trials: int, seed: int, maxiter: int, popsize: int):
@@ -78,7 +90,7 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--directions", default=PAPER_DIRECTIONS, help="A:B:STEP or comma list, deg")
     ap.add_argument("--trials", type=int, default=2, help="trials per direction in the objective")
     ap.add_argument("--seed", type=int, default=1, help="calibration seed (evaluation uses its own)")
-    ap.add_argument("--maxiter", type=int, default=25, help="differential-evolution generations")
+    ap.add_argument("--maxiter", type=int, default=20, help="differential-evolution generations")
     ap.add_argument("--popsize", type=int, default=8, help="population = popsize x 12 parameters")
     ap.add_argument("--out", type=Path, default=PARAMS_YAML, help="YAML written with params + record")
     ap.add_argument("--record", type=Path, default=Path("docs/baseline_calibration.md"))

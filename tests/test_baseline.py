@@ -40,7 +40,8 @@ def test_commands_respect_range_and_rate_in_every_step(env, direction):
 
 @pytest.mark.parametrize("direction", [45.0, -45.0])
 def test_stage1_turns_the_head_towards_the_target(env, direction):
-    controller = load_controller("baseline", env)
+    """The bend sign (LEFT_BEND) matches the env's joint convention: a pure Stage 1 bend turns the head."""
+    controller = BaselineController.for_env(env, BaselineParams(switch_lead=(0.0, 0.0)))
     episode = run_episode(env, controller, spec(direction), max_steps=6)
     assert controller.stage == 1
     turned = math.degrees(episode.trajectory.heading[-1])
@@ -55,7 +56,9 @@ def test_right_turns_mirror_left_turns(env):
 
 
 def test_calibration_record_reproduces(env):
-    """The errors recorded in baseline.yaml are what the stored parameters give on the calibration trials."""
+    """The errors recorded in baseline.yaml are what the stored parameters give on the calibration trials.
+
+    Fails when the physics changed since the calibration: rerun `python -m models.calibrate_baseline`."""
     record = yaml.safe_load(PARAMS_YAML.read_text())["calibration"]
     controller = BaselineController.for_env(env)
     directions = parse_directions(",".join(str(d) for d in record["directions_deg"]))

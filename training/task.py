@@ -30,7 +30,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from fidelity.base import FishState
-from fidelity.body import wrap_angle
+from fidelity.body import all_finite, wrap_angle
 
 OBS_SIZE = 17
 ACTION_SIZE = 5
@@ -79,9 +79,9 @@ class FastStartTask:
         a = np.asarray(action, dtype=np.float64)
         if a.shape != (ACTION_SIZE,):
             raise ValueError(f"action must have shape ({ACTION_SIZE},), got {a.shape}")
-        if not np.all(np.isfinite(a)):
+        if not all_finite(a):
             raise ValueError(f"action contains NaN or inf: {a}; actions must be finite values in [-1, 1]")
-        return np.clip(a, -1.0, 1.0) * self.config.joint_range
+        return np.minimum(np.maximum(a, -1.0), 1.0) * self.config.joint_range
 
     def update(self, state: FishState) -> tuple[float, dict]:
         """Advance the episode by one control step that ended in `state`; return (reward, terms)."""

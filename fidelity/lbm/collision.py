@@ -41,21 +41,29 @@ def _pairs(dim: int) -> list[tuple[int, int]]:
 def collide(lat: ti.template(), op: ti.template(), tau0: ti.template(), smagorinsky: ti.template(), g, drho, u,
             force: ti.template()):
     """Post-collision shifted populations. tau0: molecular relaxation time (Python float);
-    smagorinsky: constant C or 0.0 (Python float); force: list of dim components, or [] for no force."""
+    smagorinsky: constant C or 0.0 (Python float); force: list of dim components, or [] for no force.
+
+    The non-equilibrium stress is taken from the second moments of g directly,
+    Pi_neq = sum c c g - rho u u - (drho / 3) I, so the regularized update needs no per-direction
+    non-equilibrium list (fewer live vectors, no register spills).
+    """
     geq = equilibrium(lat, drho, u)
-    neq = [g[i] - geq[i] for i in ti.static(range(lat.q))]
     pairs = ti.static(_pairs(lat.dim))
-    pi = [neq[0] * 0.0 for _ in ti.static(pairs)]
+    pi = [drho * 0.0 for _ in ti.static(pairs)]
     if ti.static(needs_stress(op, smagorinsky)):
+        rho = 1.0 + drho
         for k in ti.static(range(len(pairs))):
             a, b = ti.static(pairs[k])
             for i in ti.static(range(lat.q)):
                 cc = ti.static(int(lat.c[i][a] * lat.c[i][b]))
                 if ti.static(cc == 1):
-                    pi[k] += neq[i]
+                    pi[k] += g[i]
                 elif ti.static(cc == -1):
-                    pi[k] -= neq[i]
-    omega = neq[0] * 0.0 + 1.0 / tau0
+                    pi[k] -= g[i]
+            pi[k] -= rho * u[a] * u[b]
+            if ti.static(a == b):
+                pi[k] -= (1.0 / 3.0) * drho
+    omega = drho * 0.0 + 1.0 / tau0
     if ti.static(smagorinsky > 0.0):
         norm2 = pi[0] * 0.0
         for k in ti.static(range(len(pairs))):
@@ -64,12 +72,12 @@ def collide(lat: ti.template(), op: ti.template(), tau0: ti.template(), smagorin
         coef = ti.static(18.0 * math.sqrt(2.0) * smagorinsky**2)
         tau = 0.5 * (tau0 + ti.sqrt(tau0 * tau0 + coef * ti.sqrt(norm2) / (1.0 + drho)))
         omega = 1.0 / tau
-    out = [g[i] for i in ti.static(range(lat.q))]
+    out = [geq[i] for i in ti.static(range(lat.q))]
     for i in ti.static(range(lat.q)):
         if ti.static(op == "bgk"):
-            out[i] = g[i] - omega * neq[i]
+            out[i] = g[i] - omega * (g[i] - geq[i])
         else:
-            proj = neq[0] * 0.0
+            proj = drho * 0.0
             for k in ti.static(range(len(pairs))):
                 a, b = ti.static(pairs[k])
                 h = ti.static(float(lat.c[i][a] * lat.c[i][b]) - (1.0 / 3.0 if a == b else 0.0))

@@ -150,7 +150,9 @@ class ImmersedBoundary:
         """Compute this step's IB force into `solver.force` (call once before each solver.step())."""
         lo, hi = self.box()
         self.solver.compute_unforced_moments(lo, hi)
-        self._apply_kernel(self._pos32, self._vel32, int(self._written))
+        for it in range(self.iterations):
+            last = int(it == self.iterations - 1)
+            self._pass(self._pos32, self._vel32, int(it == 0), last, int(self._written))
         self._written = True
         self._box = self._support
 
@@ -194,16 +196,17 @@ class ImmersedBoundary:
         return d
 
     @ti.func
-    def _locate(self, pos: ti.template()):
+    def _locate(self, pos: ti.template(), active):
         for k in range(self.n):
-            x = ti.Vector([pos[k, a] for a in ti.static(range(self.dim))])
-            b = ti.floor(x - self.width / 2.0 + 1.0, ti.i32)
-            p = ti.Matrix.zero(ti.f32, self.dim, self.width)
-            for a in ti.static(range(self.dim)):
-                for j in ti.static(range(self.width)):
-                    p[a, j] = self._phi(x[a] - ti.cast(b[a] + j, ti.f32))
-            self.base[k] = b
-            self.phi[k] = p
+            if active:
+                x = ti.Vector([pos[k, a] for a in ti.static(range(self.dim))])
+                b = ti.floor(x - self.width / 2.0 + 1.0, ti.i32)
+                p = ti.Matrix.zero(ti.f32, self.dim, self.width)
+                for a in ti.static(range(self.dim)):
+                    for j in ti.static(range(self.width)):
+                        p[a, j] = self._phi(x[a] - ti.cast(b[a] + j, ti.f32))
+                self.base[k] = b
+                self.phi[k] = p
 
     @ti.func
     def _interpolate(self):
@@ -220,41 +223,38 @@ class ImmersedBoundary:
 
     @ti.kernel
     def _interpolate_kernel(self, pos: _F32_2D):
-        self._locate(pos)
+        self._locate(pos, True)
         self._interpolate()
 
     @ti.kernel
-    def _apply_kernel(self, pos: _F32_2D, vel: _F32_2D, clear: ti.i32):
-        # 1. zero the force this IB spread at the previous apply() (zeros only: order is irrelevant)
+    def _pass(self, pos: _F32_2D, vel: _F32_2D, first: ti.i32, last: ti.i32, clear: ti.i32):
+        """One multi-direct forcing pass; the first also clears the old force and locates the markers,
+        the last spreads the accumulated marker forces. (Runtime flags: one compiled kernel.)"""
+        # zero the force this IB spread at the previous apply() (zeros only: order is irrelevant)
         ti.loop_config(serialize=self._serial)
         for k in range(self.n):
-            if clear:
+            if first and clear:
                 b = self.spread_base[k]
                 for J in ti.static(ti.grouped(ti.ndrange(*self._wdims))):
                     self.solver.force[b + J] = ti.Vector.zero(ti.f32, self.dim)
-        # 2. kernel weights at the new positions
-        self._locate(pos)
-        # 3. multi-direct forcing: interpolate, then correct vel by the spread force increment
-        for it in ti.static(range(self.iterations)):
-            self._interpolate()
-            ti.loop_config(serialize=self._serial)
-            for k in range(self.n):
-                target = ti.Vector([vel[k, a] for a in ti.static(range(self.dim))])
-                df = 2.0 * self.rho_m[k] * (target - self.u_m[k]) * self.weight[k]
-                if ti.static(it == 0):
-                    self.f_m[k] = df
-                else:
-                    self.f_m[k] += df
-                b, p = self.base[k], self.phi[k]
-                for J in ti.static(ti.grouped(ti.ndrange(*self._wdims))):
-                    self.solver.vel[b + J] += (self._delta(p, J) / (2.0 * self.solver.rho[b + J])) * df
-        # 4. spread the accumulated marker forces into the force field
+        self._locate(pos, first)
+        self._interpolate()
+        # correct vel by the spread force increment ΔF = 2ρ(U − u)ΔV (Guo: u = u* + F/(2ρ))
         ti.loop_config(serialize=self._serial)
         for k in range(self.n):
-            b, p, f = self.base[k], self.phi[k], self.f_m[k]
-            self.spread_base[k] = b
+            target = ti.Vector([vel[k, a] for a in ti.static(range(self.dim))])
+            df = 2.0 * self.rho_m[k] * (target - self.u_m[k]) * self.weight[k]
+            self.f_m[k] = df if first else self.f_m[k] + df
+            b, p = self.base[k], self.phi[k]
             for J in ti.static(ti.grouped(ti.ndrange(*self._wdims))):
-                self.solver.force[b + J] += self._delta(p, J) * f
+                self.solver.vel[b + J] += (self._delta(p, J) / (2.0 * self.solver.rho[b + J])) * df
+        ti.loop_config(serialize=self._serial)
+        for k in range(self.n):
+            if last:
+                b, p, f = self.base[k], self.phi[k], self.f_m[k]
+                self.spread_base[k] = b
+                for J in ti.static(ti.grouped(ti.ndrange(*self._wdims))):
+                    self.solver.force[b + J] += self._delta(p, J) * f
 
     @ti.kernel
     def _export(self, out: _F32_2D):

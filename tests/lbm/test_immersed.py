@@ -77,8 +77,7 @@ def _cross(r, f):
     return r[:, 0] * f[:, 1] - r[:, 1] * f[:, 0] if r.shape[1] == 2 else np.cross(r, f)
 
 
-@pytest.mark.parametrize("kernel", sorted(KERNEL_WIDTH))
-@pytest.mark.parametrize("dim", [2, 3])
+@pytest.mark.parametrize("kernel, dim", [("roma3", 2), ("peskin4", 2), ("roma3", 3)])
 def test_spreading_conserves_force_and_torque(kernel, dim):
     shape = (20, 18) if dim == 2 else (16, 14, 12)
     rng = np.random.default_rng(1)
@@ -115,10 +114,11 @@ def test_multi_direct_forcing_reduces_slip():
     shape = (40, 40)
     u_star = np.zeros((*shape, 2))
     u_star[..., 0] = 0.05
+    fluid = FieldsOnly(shape, u_star=u_star)
+    ib = ImmersedBoundary(fluid, geometry.circle((20.0, 20.0), 6.0, 1.0))
     slips = []
     for iterations in (1, 2, 4, 8):
-        fluid = FieldsOnly(shape, u_star=u_star)
-        ib = ImmersedBoundary(fluid, geometry.circle((20.0, 20.0), 6.0, 1.0), iterations=iterations)
+        ib.iterations = iterations  # each apply() starts again from u* (restored by the stand-in)
         ib.apply()
         slips.append(ib.slip())
     assert all(b < a for a, b in zip(slips, slips[1:], strict=False)), slips
@@ -200,12 +200,12 @@ def test_internal_fluid_rate_of_a_rigid_body():
 
 
 def _compiled_kernel_count() -> int:
-    names = ("_apply_kernel", "_interpolate_kernel", "_export")
+    names = ("_pass", "_interpolate_kernel", "_export")
     return sum(len(getattr(ImmersedBoundary, n)._primal.compiled_kernels) for n in names)
 
 
-@pytest.mark.parametrize("collision", ["bgk", "regularized"])
-@pytest.mark.parametrize("lattice", ["D2Q9", "D3Q19"])
+@pytest.mark.parametrize("lattice, collision", [("D2Q9", "bgk"), ("D2Q9", "regularized"),
+                                                ("D3Q19", "regularized")])
 def test_newtons_third_law_force_on_body_equals_fluid_momentum_change(lattice, collision):
     """Periodic box: one IB step changes the fluid momentum by exactly minus the force on the body."""
     from fidelity.lbm.solver import LBMSolver

@@ -91,8 +91,11 @@ class FishBody(FishPhysics):
         self.physics_dt = float(self.model.opt.timestep)
         self.control_dt = control_dt
         self.n_substeps = substep_count(control_dt, self.physics_dt)
-        self._link_ids = np.array([self.model.body(f"link{i}").id for i in range(N_LINKS)])
-        self._root = int(self._link_ids[0])
+        link_ids = [self.model.body(f"link{i}").id for i in range(N_LINKS)]
+        if link_ids != list(range(link_ids[0], link_ids[0] + N_LINKS)):
+            raise ValueError(f"{xml_path}: links link0..link5 must be consecutive bodies, got ids {link_ids}")
+        self._root = link_ids[0]
+        self._links = slice(link_ids[0], link_ids[0] + N_LINKS)
         self._renderers: dict[tuple[int, int], mujoco.Renderer] = {}
         self.reset()
 
@@ -132,7 +135,6 @@ class FishBody(FishPhysics):
     def state(self) -> FishState:
         d = self.data
         mujoco.mj_subtreeVel(self.model, d)
-        quat = d.xquat[self._link_ids].copy()
         return FishState(
             time=float(d.time),
             com_pos=d.subtree_com[self._root, :2].copy(),
@@ -142,8 +144,8 @@ class FishBody(FishPhysics):
             yaw_rate=float(d.qvel[2]),
             joint_pos=d.qpos[3:3 + N_JOINTS].copy(),
             joint_vel=d.qvel[3:3 + N_JOINTS].copy(),
-            link_pos=d.xpos[self._link_ids].copy(),
-            link_quat=quat,
+            link_pos=d.xpos[self._links].copy(),
+            link_quat=d.xquat[self._links].copy(),
         )
 
     def render(self, width: int = 640, height: int = 480, camera: str = "top",

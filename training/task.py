@@ -116,7 +116,8 @@ class FastStartTask:
     def observe(self, state: FishState) -> np.ndarray:
         """The 17-value observation of Eq. 5 (layout in the module docstring)."""
         obs = np.empty(OBS_SIZE, dtype=np.float32)
-        obs[0:2] = state.body_frame(self.p)
+        phi = self.heading_error(state)
+        obs[0:2] = math.cos(phi), math.sin(phi)  # p in the head frame lies at angle phi from its x axis
         obs[2] = state.yaw_rate
         obs[3:5] = state.body_frame(state.com_vel)
         obs[5:10] = state.joint_pos

@@ -1,11 +1,12 @@
-# Two commands for a fresh machine:  `make demo` (set up + pretrain + evaluate)  and  `make test`.
+# Two commands for a fresh machine:  `make demo` (set up, pretrain, evaluate, plot, video)  and  `make test`.
 PYTHON ?= python3
 VENV ?= .venv
 PY := $(VENV)/bin/python
 # A CPU build of torch; on machines with a local wheel this takes it from disk. Override e.g. TORCH=torch.
 TORCH ?= torch==2.13.0
 DEMO_STEPS ?= 200000
-DEMO_RUN ?= runs/demo/pretrain
+DEMO ?= runs/demo
+DEMO_RUN := $(DEMO)/pretrain
 
 .PHONY: setup demo test lint bench clean
 
@@ -25,6 +26,10 @@ demo: setup
 		rm -rf $(DEMO_RUN); \
 		$(PY) -m training.pretrain --sim mujoco --preset fast --total-steps $(DEMO_STEPS) --out $(DEMO_RUN); \
 	fi
+	$(PY) -m transfer.curves $(DEMO_RUN) --out $(DEMO)/learning_curve.png --overwrite
+	$(PY) -m transfer.evaluate --controller baseline $(DEMO_RUN)/model.zip --out $(DEMO)/eval --overwrite
+	$(PY) -m transfer.render --controller $(DEMO_RUN)/model.zip --direction 60 --out $(DEMO)/video_60deg.mp4 --overwrite
+	@echo "demo outputs in $(DEMO)/: learning_curve.png, eval/ (table.md, metrics.json, figures), video_60deg.mp4"
 
 test: setup
 	$(PY) -m ruff check .

@@ -26,8 +26,9 @@ class FishState:
     head_pos:   (2,) m, origin of the head link (its nose point).
     heading:    rad, yaw of the head link, in (-pi, pi].
     yaw_rate:   rad/s, angular velocity of the head link about +z.
-    joint_pos:  (n_joints,) rad, actuated yaw hinges, head to tail; positive bends the tail to +y side
-                of the preceding link (counter-clockwise).
+    joint_pos:  (n_joints,) rad, actuated yaw hinges, head to tail; positive turns the following link
+                counter-clockwise (about +z) relative to the preceding one, which swings the tail towards
+                the preceding link's -y side (the tail points along -x).
     joint_vel:  (n_joints,) rad/s.
     link_pos:   (n_links, 3) m, origin of each link frame, head first.
     link_quat:  (n_links, 4) world orientation of each link frame, (w, x, y, z).

@@ -26,6 +26,7 @@ import numpy as np
 from fidelity.base import FishPhysics, FishState, substep_count
 
 FISH_XML = Path(__file__).resolve().parents[1] / "xml" / "fish.xml"
+BODY_LENGTH = 0.32  # m, nose to tail tip: the body length (BL) unit of the paper's metrics
 N_LINKS = 6
 N_JOINTS = 5
 

@@ -23,7 +23,7 @@ Parameters live in models/baseline.yaml (written by models/calibrate_baseline.py
 from __future__ import annotations
 
 import math
-from dataclasses import asdict, dataclass, fields, replace
+from dataclasses import asdict, dataclass, fields
 from pathlib import Path
 
 import numpy as np
@@ -68,7 +68,11 @@ class BaselineParams:
     @classmethod
     def from_yaml(cls, path: str | Path = PARAMS_YAML) -> BaselineParams:
         """Read the `params:` mapping of a calibration file; unknown keys are an error."""
-        data = yaml.safe_load(Path(path).read_text())["params"]
+        doc = yaml.safe_load(Path(path).read_text())
+        if not isinstance(doc, dict) or not isinstance(doc.get("params"), dict):
+            raise ControllerError(f"{path} has no 'params:' mapping; give a YAML written by "
+                                  "python -m models.calibrate_baseline")
+        data = doc["params"]
         known = {f.name for f in fields(cls)}
         unknown = set(data) - known
         if unknown:
@@ -78,9 +82,6 @@ class BaselineParams:
 
     def to_dict(self) -> dict:
         return {k: list(v) if isinstance(v, tuple) else v for k, v in asdict(self).items()}
-
-    def with_values(self, **changes) -> BaselineParams:
-        return replace(self, **changes)
 
 
 def _lerp(pair: tuple[float, float], x: float) -> float:

@@ -1,24 +1,24 @@
-# Baseline C-start parameters; written by models/calibrate_baseline.py, rerun it rather than edit.
+# Baseline C-start parameters, written by models/calibrate_baseline.py: rerun it, don't edit.
 params:
   bend_amp:
-  - 0.6826731307763397
-  - 0.5584274437889277
+  - 0.7760508338907053
+  - 0.9452757201329066
   bend_shape:
-  - 1.8697076559523311
-  - 0.24468871367357403
+  - 0.9570582448957294
+  - 0.2561856816290744
   switch_lead:
-  - 0.6408513358426754
-  - 0.8477271050578322
-  stage1_max_s: 0.4739701131107947
-  flip_amp: 0.7222414398447823
-  flip_shape: 1.8169864596446947
-  flip_s: 0.07526430128529105
-  hold_gain: 3.0941428146605716
-  hold_max: 0.9260389464559641
+  - 0.04799545738484784
+  - 0.11845803723932175
+  stage1_max_s: 0.5913522119796923
+  flip_amp: 0.7897118777208071
+  flip_shape: 0.4975556065276774
+  flip_s: 0.1469975778877643
+  hold_gain: 4.917145797585855
+  hold_max: 0.9689405527465484
 calibration:
-  date: '2026-12-13T04:13:32+00:00'
-  command: python -m models.calibrate_baseline --maxiter 20 --out runs/calib/baseline.yaml
-    --record runs/calib/baseline_calibration.md
+  date: '2026-12-13T04:46:28+00:00'
+  command: python -m models.calibrate_baseline --no-turn-penalty 60 --out runs/calib/baseline3.yaml
+    --record runs/calib/baseline3_calibration.md
   sim: mujoco
   fluid_model: inertia
   directions_deg:
@@ -36,19 +36,21 @@ calibration:
   trials: 2
   seed: 1
   optimizer: differential_evolution(maxiter=20, popsize=8, seed=1), 2016 evaluations
-  objective_deg: 18.568870615465123
-  mean_direction_error_deg: 10.150052198482802
-  worst_direction_error_deg: 16.837636833964638
-  worst_direction_deg: 165.0
+  no_turn_penalty_deg: 60.0
+  displacement_credit_deg_per_bl: 20.0
+  objective_deg: 19.3732147620547
+  mean_direction_error_deg: 11.981854442441845
+  worst_direction_error_deg: 21.31002101187235
+  worst_direction_deg: 15.0
   direction_error_deg:
-    '15': 9.981214455638096
-    '30': 14.303544094998912
-    '45': 14.139620709006023
-    '60': 7.672402195726205
-    '75': 3.1113046008432867
-    '90': 8.985231267682792
-    '105': 10.315107298540852
-    '120': 10.77431957943735
-    '135': 5.340698791597912
-    '150': 10.18949435587474
-    '165': 16.837636833964638
+    '15': 21.31002101187235
+    '30': 18.02331730992706
+    '45': 14.962489143118667
+    '60': 12.058147312635032
+    '75': 13.490628338116476
+    '90': 6.4069193802298265
+    '105': 3.6794920214305753
+    '120': 5.386705070635884
+    '135': 5.669273293579702
+    '150': 12.35064758646287
+    '165': 18.462758398851843

@@ -5,9 +5,9 @@
 
 Objective (deg), over `--trials` trials per direction: the mean over directions of the steady-state
 direction error (transfer.metrics: velocity direction, mean over the last 0.2 s) plus half the worst
-direction's; plus `NO_TURN_PENALTY_DEG` times the fraction of trials whose head never reached the target
+direction's; plus `--no-turn-penalty` times the fraction of trials whose head never reached the target
 direction (Stage I is meant to end by heading feedback, as in the paper's baseline); minus
-`DISPLACEMENT_CREDIT_DEG_PER_BL` times the mean displacement along the goal (so that a controller that
+`--displacement-credit` times the mean displacement along the goal (BL) (so that a controller that
 points the right way but does not move is not preferred). The trials use the evaluation protocol's
 ±2° heading jitter with a calibration seed of their own, so `transfer.evaluate` (default seed 0) does not
 score the tuned trials.
@@ -55,20 +55,17 @@ def params_from_vector(x: np.ndarray) -> BaselineParams:
     return BaselineParams(**{k: tuple(v) if isinstance(v, list) else v for k, v in values.items()})
 
 
-NO_TURN_PENALTY_DEG = 20.0
-DISPLACEMENT_CREDIT_DEG_PER_BL = 20.0
-
-
-def objective(results) -> float:
-    """Calibration cost in degrees (see the module docstring)."""
+def objective(results, no_turn_penalty: float, displacement_credit: float) -> float:
+    """Calibration cost in degrees (see the module docstring); the weights are deg and deg per BL."""
     s = summary(results)["baseline"]
     no_turn = np.mean([not r.metrics["stage1_completed"] for r in results])
     displacement = np.mean([r.metrics["displacement_bl"] for r in results])
     error = s["mean"] + 0.5 * s["worst"]
-    return error + NO_TURN_PENALTY_DEG * no_turn - DISPLACEMENT_CREDIT_DEG_PER_BL * displacement
+    return error + no_turn_penalty * no_turn - displacement_credit * displacement
 
 
-def calibrate(env: gym.Env, directions: list[float], trials: int, seed: int, maxiter: int, popsize: int):
+def calibrate(env: gym.Env, directions: list[float], trials: int, seed: int, maxiter: int, popsize: int,
+              weights: tuple[float, float]):
     """Differential evolution over `BOUNDS`; returns (best params, their results, optimizer result)."""
 
     def evaluate(params: BaselineParams):
@@ -76,7 +73,7 @@ def calibrate(env: gym.Env, directions: list[float], trials: int, seed: int, max
         return run_protocol(env, controller, "baseline", directions, trials, seed)
 
     def cost(x: np.ndarray) -> float:
-        return objective(evaluate(params_from_vector(x)))
+        return objective(evaluate(params_from_vector(x)), *weights)
 
     opt = differential_evolution(cost, [(lo, hi) for _, _, lo, hi in BOUNDS], seed=seed, maxiter=maxiter,
                                  popsize=popsize, polish=False, tol=1e-6)
@@ -92,6 +89,10 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--seed", type=int, default=1, help="calibration seed (evaluation uses its own)")
     ap.add_argument("--maxiter", type=int, default=20, help="differential-evolution generations")
     ap.add_argument("--popsize", type=int, default=8, help="population = popsize x 12 parameters")
+    ap.add_argument("--no-turn-penalty", type=float, default=60.0,
+                    help="deg added per unit fraction of trials whose head never reached the target")
+    ap.add_argument("--displacement-credit", type=float, default=20.0,
+                    help="deg subtracted per BL of mean displacement along the goal")
     ap.add_argument("--out", type=Path, default=PARAMS_YAML, help="YAML written with params + record")
     ap.add_argument("--record", type=Path, default=Path("docs/baseline_calibration.md"))
     args = ap.parse_args(argv)
@@ -104,7 +105,9 @@ def main(argv: list[str] | None = None) -> int:
         print("error: --trials and --maxiter must be >= 1", file=sys.stderr)
         return 2
     env = gym.make("FishFastStart-v0", sim="mujoco", fluid_model=args.fluid_model)
-    best, results, opt = calibrate(env, directions, args.trials, args.seed, args.maxiter, args.popsize)
+    weights = (args.no_turn_penalty, args.displacement_credit)
+    best, results, opt = calibrate(env, directions, args.trials, args.seed, args.maxiter, args.popsize,
+                                   weights)
     s = summary(results)["baseline"]
     per_dir = {f"{d:g}": v for d, v in _per_direction(results).items()}
     record = {
@@ -114,6 +117,8 @@ def main(argv: list[str] | None = None) -> int:
         "trials": args.trials, "seed": args.seed,
         "optimizer": f"differential_evolution(maxiter={args.maxiter}, popsize={args.popsize}, "
                      f"seed={args.seed}), {opt.nfev} evaluations",
+        "no_turn_penalty_deg": args.no_turn_penalty,
+        "displacement_credit_deg_per_bl": args.displacement_credit,
         "objective_deg": float(opt.fun), "mean_direction_error_deg": s["mean"],
         "worst_direction_error_deg": s["worst"], "worst_direction_deg": s["worst_direction"],
         "direction_error_deg": per_dir,

@@ -2,7 +2,8 @@
 
 `Controller.predict(obs, state=None, episode_start=None, deterministic=True) -> (action, state)` has the
 signature of Stable-Baselines3's `predict`; `reset()` starts a new episode for stateful controllers.
-`load_controller("baseline" | "PATH.zip", env)` builds either kind and checks it against the env's spaces.
+`load_controller("baseline" | "baseline:PARAMS.yaml" | "PATH.zip", env)` builds either kind and checks it
+against the env's spaces.
 """
 
 from __future__ import annotations
@@ -95,9 +96,18 @@ def load_sac(path: str | Path, env: gym.Env) -> SACController:
 
 
 def load_controller(spec: str, env: gym.Env) -> Controller:
-    """`"baseline"` -> the calibrated C-start baseline for `env`; anything else -> a SAC model.zip path."""
-    if spec == "baseline":
-        from models.baseline import BaselineController
+    """`"baseline"` -> the C-start baseline with models/baseline.yaml; `"baseline:PARAMS.yaml"` -> with
+    another calibration file (named after it); anything else -> the path of a SAC model.zip."""
+    if spec == "baseline" or spec.startswith("baseline:"):
+        from models.baseline import BaselineController, BaselineParams
 
-        return BaselineController.for_env(env)
+        if spec == "baseline":
+            return BaselineController.for_env(env)
+        path = Path(spec.removeprefix("baseline:"))
+        if not path.is_file():
+            raise ControllerError(f"baseline parameter file {path} does not exist; give a YAML written by "
+                                  "python -m models.calibrate_baseline")
+        controller = BaselineController.for_env(env, BaselineParams.from_yaml(path))
+        controller.name = f"baseline:{path.stem}"
+        return controller
     return load_sac(spec, env)

@@ -8,7 +8,7 @@ import mujoco
 import numpy as np
 import pytest
 
-from fidelity.body import FISH_XML, N_JOINTS, N_LINKS
+from fidelity.body import BODY_LENGTH, FISH_XML, N_JOINTS, N_LINKS
 from fidelity.mujoco_fluid import MujocoFishPhysics
 
 
@@ -31,6 +31,7 @@ def test_length_nose_to_tail_tip(physics):
     nose = d.site_xpos[physics.model.site("nose").id]
     tail = d.site_xpos[physics.model.site("tail_tip").id]
     assert np.linalg.norm(nose - tail) == pytest.approx(0.32, abs=1e-9)
+    assert np.linalg.norm(nose - tail) == pytest.approx(BODY_LENGTH, abs=1e-9)
 
 
 def test_links_joints_and_limits(physics):

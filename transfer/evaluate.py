@@ -1,8 +1,8 @@
 """The paper's evaluation protocol (Sec. III): Table III, Figs. 4-5, for one or more controllers.
 
     python -m transfer.evaluate [--sim mujoco|lbm] [--fluid-model inertia|ellipsoid]
-        [--controller baseline PATH.zip ...] [--directions 15:165:15 | 30,90,150 | -180:180:15]
-        [--trials 5] [--seed 0] [--out DIR] [--overwrite]
+        [--controller baseline baseline:PARAMS.yaml PATH.zip ...]
+        [--directions 15:165:15 | 30,90,150 | -180:180:15] [--trials 5] [--seed 0] [--out DIR] [--overwrite]
 
 Each trial starts at rest, straight, head along +x with a uniform ±2° deviation, and runs the env's 1 s
 towards the given direction (deg, counter-clockwise from +x). Writes into --out (default
@@ -46,8 +46,8 @@ def parse_args(argv: list[str] | None) -> argparse.Namespace:
     ap = argparse.ArgumentParser(prog="python -m transfer.evaluate", description=__doc__.split("\n\n")[0])
     add_env_args(ap)
     ap.add_argument("--controller", nargs="+", action="extend", default=None, metavar="SPEC",
-                    help="'baseline' or the path of a SAC model.zip; several are compared side by side "
-                         "(default: baseline)")
+                    help="'baseline', 'baseline:PARAMS.yaml' (other calibration) or the path of a SAC "
+                         "model.zip; several are compared side by side (default: baseline)")
     ap.add_argument("--directions", default=PAPER_DIRECTIONS,
                     help="target directions in deg: A:B:STEP (inclusive) or a comma list (default 15:165:15)")
     ap.add_argument("--trials", type=int, default=5, help="trials per direction (default 5)")

@@ -23,7 +23,7 @@ SNAPSHOT_DT = 0.16  # s, the paper's snapshot interval
 
 
 def colors(names: list[str]) -> dict[str, str]:
-    """Baseline yellow, the others in turn from `OTHER_COLORS`."""
+    """The default baseline yellow; the others (SAC policies, `baseline:FILE`) from `OTHER_COLORS`."""
     others = iter(OTHER_COLORS * 4)
     return {n: BASELINE_COLOR if n == "baseline" else next(others) for n in names}
 

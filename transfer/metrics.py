@@ -26,7 +26,9 @@ from dataclasses import dataclass
 
 import numpy as np
 
-BODY_LENGTH_M = 0.32  # m, the robot's length: the body-length unit (BL) of the paper's Table II
+from fidelity.body import BODY_LENGTH
+
+BODY_LENGTH_M = BODY_LENGTH  # m, the robot's length: the body-length unit (BL) of the paper's Table II
 STEADY_WINDOW_S = 0.2  # s, the "steady state" averaging window at the end of the episode
 REST_SPEED = 1e-6  # m/s, below this the velocity direction is undefined and the heading is used
 

@@ -29,7 +29,8 @@ from transfer.rollout import run_episode
 def parse_args(argv: list[str] | None) -> argparse.Namespace:
     ap = argparse.ArgumentParser(prog="python -m transfer.render", description=__doc__.split("\n\n")[0])
     add_env_args(ap)
-    ap.add_argument("--controller", default="baseline", help="'baseline' (default) or a SAC model.zip path")
+    ap.add_argument("--controller", default="baseline",
+                    help="'baseline' (default), 'baseline:PARAMS.yaml' or a SAC model.zip path")
     ap.add_argument("--direction", type=float, default=60.0,
                     help="target direction, deg counter-clockwise from +x (default 60)")
     ap.add_argument("--out", type=Path, default=Path("runs/video.mp4"), help="MP4 (default runs/video.mp4)")

@@ -52,7 +52,8 @@ class Face:
         if self.sponge < 0:
             raise ValueError(f"sponge width must be >= 0 cells, got {self.sponge}")
         if self.velocity is not None and self.kind not in ("bounce_back", "velocity_inlet"):
-            raise ValueError(f"a velocity is only meaningful for bounce_back/velocity_inlet, not {self.kind!r}")
+            raise ValueError(f"a velocity is only meaningful for bounce_back/velocity_inlet, not "
+                             f"{self.kind!r}")
         if self.kind == "periodic" and self.sponge:
             raise ValueError("a periodic face cannot carry a sponge layer; use far_field with sponge=...")
 

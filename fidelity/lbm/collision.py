@@ -5,6 +5,10 @@
   relaxation (Latt & Chopard 2006), f' = f_eq + (1 - omega) f_neq^(1,2) + (1 - omega/2) S, which removes the
   ghost modes that make BGK blow up at low viscosity. With Guo forcing f_neq has the first-order moment
   -F/2, which must be kept (w_i 3 c_i.(-F/2)) or the fluid receives only (3 - omega)/2 of the force.
+- "recursive": recursive regularization (Malaspinas 2015): as "regularized", plus the third-order Hermite
+  terms the lattice supports (H_aab, a != b: xxy, xyy in 2-D; the six of them in 3-D), for the
+  equilibrium (rho u_a u_a u_b) and for the non-equilibrium, built recursively from the stress,
+  a3_aab = 2 u_a Pi_ab + u_b Pi_aa.
 Smagorinsky LES (optional, constant C): the relaxation time follows the local strain from the
 non-equilibrium stress Pi, tau = (tau0 + sqrt(tau0^2 + 18 sqrt(2) C^2 |Pi| / rho)) / 2 (Hou et al. 1996).
 Forcing: Guo et al. (2002); the velocity passed in already includes half the force, u = (sum c f + F/2)/rho,
@@ -12,13 +16,11 @@ and S_i = w_i [3 (c_i - u).F + 9 (c_i.u)(c_i.F)].
 All populations are shifted (g = f - w), see lattice.py.
 """
 
-import math
-
 import taichi as ti
 
 from fidelity.lbm.lattice import dot_c, equilibrium
 
-OPERATORS = ("bgk", "regularized")
+OPERATORS = ("bgk", "regularized", "recursive")
 
 
 def check_operator(name: str) -> str:
@@ -28,20 +30,28 @@ def check_operator(name: str) -> str:
     return name
 
 
-def needs_stress(op: str, smagorinsky: float) -> bool:
-    """Whether the operator needs the non-equilibrium stress Pi (regularization or LES)."""
-    return op == "regularized" or smagorinsky > 0.0
+def needs_stress(op: str, les: bool) -> bool:
+    """Whether the update needs the non-equilibrium stress Pi (regularization or LES)."""
+    return op != "bgk" or les
 
 
 def _pairs(dim: int) -> list[tuple[int, int]]:
     return [(a, b) for a in range(dim) for b in range(a, dim)]
 
 
+def _triples(dim: int) -> list[tuple[int, int, int, int]]:
+    """Third-order Hermite terms H_aab (a != b) as (a, b, index of Pi_ab, index of Pi_aa)."""
+    pairs = _pairs(dim)
+    return [(a, b, pairs.index((min(a, b), max(a, b))), pairs.index((a, a)))
+            for a in range(dim) for b in range(dim) if a != b]
+
+
 @ti.func
-def collide(lat: ti.template(), op: ti.template(), tau0: ti.template(), smagorinsky: ti.template(), g, drho, u,
-            force: ti.template()):
-    """Post-collision shifted populations. tau0: molecular relaxation time (Python float);
-    smagorinsky: constant C or 0.0 (Python float); force: list of dim components, or [] for no force.
+def collide(lat: ti.template(), op: ti.template(), les: ti.template(), g, drho, u, force: ti.template(), tau0,
+            les_coef):
+    """Post-collision shifted populations. op: "bgk" or "regularized"; les: Smagorinsky on (Python bool);
+    force: list of dim components, or [] for no force; tau0: molecular relaxation time;
+    les_coef: 18 sqrt(2) C^2 for the Smagorinsky constant C.
 
     The non-equilibrium stress is taken from the second moments of g directly,
     Pi_neq = sum c c g - rho u u - (drho / 3) I, so the regularized update needs no per-direction
@@ -50,8 +60,7 @@ def collide(lat: ti.template(), op: ti.template(), tau0: ti.template(), smagorin
     geq = equilibrium(lat, drho, u)
     pairs = ti.static(_pairs(lat.dim))
     pi = [drho * 0.0 for _ in ti.static(pairs)]
-    if ti.static(needs_stress(op, smagorinsky)):
-        rho = 1.0 + drho
+    if ti.static(needs_stress(op, les)):
         for k in ti.static(range(len(pairs))):
             a, b = ti.static(pairs[k])
             for i in ti.static(range(lat.q)):
@@ -60,18 +69,21 @@ def collide(lat: ti.template(), op: ti.template(), tau0: ti.template(), smagorin
                     pi[k] += g[i]
                 elif ti.static(cc == -1):
                     pi[k] -= g[i]
-            pi[k] -= rho * u[a] * u[b]
+            uab = u[a] * u[b]
+            pi[k] -= uab + drho * uab
             if ti.static(a == b):
                 pi[k] -= (1.0 / 3.0) * drho
     omega = drho * 0.0 + 1.0 / tau0
-    if ti.static(smagorinsky > 0.0):
+    if ti.static(les):
         norm2 = pi[0] * 0.0
         for k in ti.static(range(len(pairs))):
             a, b = ti.static(pairs[k])
             norm2 += pi[k] * pi[k] * (1.0 if a == b else 2.0)
-        coef = ti.static(18.0 * math.sqrt(2.0) * smagorinsky**2)
-        tau = 0.5 * (tau0 + ti.sqrt(tau0 * tau0 + coef * ti.sqrt(norm2) / (1.0 + drho)))
+        tau = 0.5 * (tau0 + ti.sqrt(tau0 * tau0 + les_coef * ti.sqrt(norm2) / (1.0 + drho)))
         omega = 1.0 / tau
+    triples = ti.static(_triples(lat.dim) if op == "recursive" else [])
+    a3neq = [pi[t[2]] * u[t[0]] * 2.0 + pi[t[3]] * u[t[1]] for t in ti.static(triples)]
+    a3eq = [u[t[0]] * u[t[0]] * u[t[1]] * (1.0 + drho) for t in ti.static(triples)]
     out = [geq[i] for i in ti.static(range(lat.q))]
     for i in ti.static(range(lat.q)):
         if ti.static(op == "bgk"):
@@ -85,7 +97,16 @@ def collide(lat: ti.template(), op: ti.template(), tau0: ti.template(), smagorin
                     proj += (h * (1.0 if a == b else 2.0)) * pi[k]
             if ti.static(len(force) > 0):  # first-order part of f_neq: sum c f_neq = -F/2 (Guo)
                 proj -= (1.0 / 3.0) * dot_c(lat, i, force)
+            eq3 = drho * 0.0
+            for t in ti.static(range(len(triples))):
+                a, b = ti.static(triples[t][0], triples[t][1])
+                h3 = ti.static(float(lat.c[i][b]) * (float(lat.c[i][a] ** 2) - 1.0 / 3.0))
+                if ti.static(h3 != 0.0):
+                    proj += (3.0 * h3) * a3neq[t]
+                    eq3 += h3 * a3eq[t]
             out[i] = geq[i] + (1.0 - omega) * (ti.static(4.5 * float(lat.w[i])) * proj)
+            if ti.static(len(triples) > 0):
+                out[i] += ti.static(13.5 * float(lat.w[i])) * eq3
     if ti.static(len(force) > 0):
         uf = u[0] * force[0]
         for a in ti.static(range(1, lat.dim)):

@@ -11,10 +11,15 @@ One `apply()` before each `solver.step()` (Guo forcing, u = u* + F/(2ρ)):
   3. `iterations` times: interpolate u and ρ at the markers, ΔF_k = 2 ρ_k (U_k − u_k) ΔV_k,
      accumulate ΔF_k in the marker force and spread ΔF_k/(2ρ) into `vel` (multi-direct forcing);
   4. the accumulated marker forces are spread into `force`, which the next step applies.
-The IB assumes it is the only writer of `force` inside its box.
+The IB assumes it is the only writer of `force` inside its box. For speed, let the solver read the force
+only there: `solver.force_box = ib.box()` after each apply().
 
-On CPU the spreading loops run serially over markers, so results are bit-reproducible (and faster
-than contended atomics); on GPU they are parallel atomic adds. Interpolation runs in parallel.
+Per body: `body_wrench(points)` gives the force and torque of the fluid on each body from its markers;
+`InternalFluidRate` adds the internal-fluid term d/dt ∫ρu dV of Suzuki & Inamuro (2011), from a
+rigid-body estimate (`rigid_internal_momentum`) or any other (e.g. lattice-integrated) momentum.
+
+On CPU the marker loops run serially, so the spreading is bit-reproducible (and faster than contended
+atomics); on GPU they run in parallel with atomic adds.
 Marker positions/velocities may change every step through `set_markers` (fields are reused: no
 allocation, no recompilation).
 """
@@ -96,10 +101,11 @@ class ImmersedBoundary:
             raise ValueError(f"iterations must be >= 1, got {iterations}")
         self.solver, self.dim, self.n = solver, solver.dim, len(markers)
         self.shape = tuple(int(s) for s in solver.shape)
-        self.n_bodies, self.iterations, self.kernel = markers.n_bodies, int(iterations), kernel
+        self.n_bodies, self._iterations, self.kernel = markers.n_bodies, int(iterations), kernel
         self.width = KERNEL_WIDTH.get(kernel, 0)
         self._phi = _phi_func(kernel)
-        # CPU: serial spreading (bit-reproducible, and faster than contended atomics); GPU: parallel atomics
+        # CPU: serial marker loops (bit-reproducible spreading; measured no slower than parallel loops for
+        # 5,000 markers on a loaded 2-core machine, whose launch overhead dominates); GPU: parallel atomics
         self._serial = runtime.is_cpu()
         dim, n, w = self.dim, self.n, self.width
         self._wdims = [w] * dim  # support node offsets: ti.ndrange(*self._wdims)
@@ -116,6 +122,11 @@ class ImmersedBoundary:
         self._box = None          # box of the last apply(), [lo, hi)
         self._written = False     # force holds this IB's contribution from the last apply()
         self.set_markers(markers.positions, velocities)
+
+    @property
+    def iterations(self) -> int:
+        """Multi-direct forcing passes per apply() (fixed at construction: compiled into the kernel)."""
+        return self._iterations
 
     # ---------------------------------------------------------------- host side
     def set_markers(self, positions, velocities=None) -> None:
@@ -150,9 +161,7 @@ class ImmersedBoundary:
         """Compute this step's IB force into `solver.force` (call once before each solver.step())."""
         lo, hi = self.box()
         self.solver.compute_unforced_moments(lo, hi)
-        for it in range(self.iterations):
-            last = int(it == self.iterations - 1)
-            self._pass(self._pos32, self._vel32, int(it == 0), last, int(self._written))
+        self._apply_kernel(self._pos32, self._vel32, int(self._written))
         self._written = True
         self._box = self._support
 
@@ -197,6 +206,7 @@ class ImmersedBoundary:
 
     @ti.func
     def _locate(self, pos: ti.template(), active):
+        ti.loop_config(serialize=self._serial)
         for k in range(self.n):
             if active:
                 x = ti.Vector([pos[k, a] for a in ti.static(range(self.dim))])
@@ -209,7 +219,8 @@ class ImmersedBoundary:
                 self.phi[k] = p
 
     @ti.func
-    def _interpolate(self):
+    def _interpolate(self, with_rho: ti.template()):
+        ti.loop_config(serialize=self._serial)
         for k in range(self.n):
             b, p = self.base[k], self.phi[k]
             u = ti.Vector.zero(ti.f32, self.dim)
@@ -217,44 +228,50 @@ class ImmersedBoundary:
             for J in ti.static(ti.grouped(ti.ndrange(*self._wdims))):
                 d = self._delta(p, J)
                 u += d * self.solver.vel[b + J]
-                r += d * self.solver.rho[b + J]
+                if ti.static(with_rho):
+                    r += d * self.solver.rho[b + J]
             self.u_m[k] = u
-            self.rho_m[k] = r
+            if ti.static(with_rho):
+                self.rho_m[k] = r
 
     @ti.kernel
     def _interpolate_kernel(self, pos: _F32_2D):
         self._locate(pos, True)
-        self._interpolate()
+        self._interpolate(True)
 
     @ti.kernel
-    def _pass(self, pos: _F32_2D, vel: _F32_2D, first: ti.i32, last: ti.i32, clear: ti.i32):
-        """One multi-direct forcing pass; the first also clears the old force and locates the markers,
-        the last spreads the accumulated marker forces. (Runtime flags: one compiled kernel.)"""
-        # zero the force this IB spread at the previous apply() (zeros only: order is irrelevant)
+    def _apply_kernel(self, pos: _F32_2D, vel: _F32_2D, clear: ti.i32):
+        """All of apply() after the moments, in one launch (launches cost ~0.1-0.4 ms each on CPU)."""
+        # 1. zero the force this IB spread at the previous apply() (zeros only: order is irrelevant)
         ti.loop_config(serialize=self._serial)
         for k in range(self.n):
-            if first and clear:
+            if clear:
                 b = self.spread_base[k]
                 for J in ti.static(ti.grouped(ti.ndrange(*self._wdims))):
                     self.solver.force[b + J] = ti.Vector.zero(ti.f32, self.dim)
-        self._locate(pos, first)
-        self._interpolate()
-        # correct vel by the spread force increment ΔF = 2ρ(U − u)ΔV (Guo: u = u* + F/(2ρ))
-        ti.loop_config(serialize=self._serial)
-        for k in range(self.n):
-            target = ti.Vector([vel[k, a] for a in ti.static(range(self.dim))])
-            df = 2.0 * self.rho_m[k] * (target - self.u_m[k]) * self.weight[k]
-            self.f_m[k] = df if first else self.f_m[k] + df
-            b, p = self.base[k], self.phi[k]
-            for J in ti.static(ti.grouped(ti.ndrange(*self._wdims))):
-                self.solver.vel[b + J] += (self._delta(p, J) / (2.0 * self.solver.rho[b + J])) * df
-        ti.loop_config(serialize=self._serial)
-        for k in range(self.n):
-            if last:
-                b, p, f = self.base[k], self.phi[k], self.f_m[k]
-                self.spread_base[k] = b
+        # 2. kernel weights at the new positions
+        self._locate(pos, True)
+        # 3. multi-direct forcing: interpolate; ΔF = 2ρ(U − u)ΔV; vel += spread ΔF/(2ρ) (Guo: u = u* + F/2ρ)
+        for it in ti.static(range(self.iterations)):
+            self._interpolate(it == 0)  # rho does not change during apply(): interpolate it once
+            ti.loop_config(serialize=self._serial)
+            for k in range(self.n):
+                target = ti.Vector([vel[k, a] for a in ti.static(range(self.dim))])
+                df = 2.0 * self.rho_m[k] * (target - self.u_m[k]) * self.weight[k]
+                if ti.static(it == 0):
+                    self.f_m[k] = df
+                else:
+                    self.f_m[k] += df
+                b, p = self.base[k], self.phi[k]
                 for J in ti.static(ti.grouped(ti.ndrange(*self._wdims))):
-                    self.solver.force[b + J] += self._delta(p, J) * f
+                    self.solver.vel[b + J] += (self._delta(p, J) / (2.0 * self.solver.rho[b + J])) * df
+        # 4. spread the accumulated marker forces into the force field
+        ti.loop_config(serialize=self._serial)
+        for k in range(self.n):
+            b, p, f = self.base[k], self.phi[k], self.f_m[k]
+            self.spread_base[k] = b
+            for J in ti.static(ti.grouped(ti.ndrange(*self._wdims))):
+                self.solver.force[b + J] += self._delta(p, J) * f
 
     @ti.kernel
     def _export(self, out: _F32_2D):

@@ -5,7 +5,10 @@ One dimension-generic description: `Lattice.c` (Q, dim) integer velocities, `w` 
 so the same code serves both lattices and works on scalars or on 8-wide lane vectors alike.
 
 Populations are stored *shifted*: g_i = f_i - w_i (the deviation from the rest state rho = 1, u = 0), which
-keeps fp32 round-off small at low Mach number; rho = 1 + sum g_i and rho u = sum c_i g_i.
+keeps fp32 round-off small at low Mach number; rho = 1 + sum g_i and rho u = sum c_i g_i. The kernels never
+form rho = 1 + drho where it multiplies or divides a small quantity: its fp32 rounding (6e-8) is
+correlated with the flow and biased the Taylor-Green decay by ~4e-4 over 10^4 steps; products are written
+x + drho x and quotients as in `velocity`.
 """
 
 import itertools
@@ -107,19 +110,26 @@ def moments(lat: ti.template(), g):
 
 
 @ti.func
+def velocity(j, drho):
+    """The list j (momenta) divided by rho = 1 + drho without rounding 1 + drho: j - j drho / rho."""
+    q = drho / (1.0 + drho)
+    return [j[a] - j[a] * q for a in ti.static(range(len(j)))]
+
+
+@ti.func
 def equilibrium(lat: ti.template(), drho, u):
     """Shifted second-order equilibrium g_eq_i = f_eq_i - w_i for density 1 + drho and velocity list u."""
-    rho = 1.0 + drho
     uu = u[0] * u[0]
     for a in ti.static(range(1, lat.dim)):
         uu += u[a] * u[a]
-    base = 1.0 - 1.5 * uu
+    base = -1.5 * uu  # no "1 -" here: fp32 would lose the small velocity terms to cancellation
     geq = [drho for _ in ti.static(range(lat.q))]
     for i in ti.static(range(lat.q)):
         wi = ti.static(float(lat.w[i]))
         if ti.static(i == 0):
-            geq[i] = wi * (drho + rho * (base - 1.0))
+            geq[i] = wi * (drho + (base + drho * base))
         else:
             cu = dot_c(lat, i, u)
-            geq[i] = wi * (drho + rho * (base - 1.0 + cu * (3.0 + 4.5 * cu)))
+            x = base + cu * (3.0 + 4.5 * cu)
+            geq[i] = wi * (drho + (x + drho * x))  # rho x, without rounding rho = 1 + drho
     return geq

@@ -34,8 +34,9 @@ def init(arch: str = "cpu", threads: int | None = None, seed: int = 0, debug: bo
         return _state["backend"]
     target = {"cpu": ti.cpu, "auto": ti.gpu, "cuda": ti.cuda, "vulkan": ti.vulkan, "metal": ti.metal}[arch]
     kwargs = dict(arch=target, default_fp=ti.f32, default_ip=ti.i32, fast_math=True, random_seed=seed,
-                  offline_cache=True, debug=debug, log_level=ti.WARN,
-                  offline_cache_file_path=os.environ.get("TI_OFFLINE_CACHE_FILE_PATH", str(CACHE_DIR)))
+                  offline_cache=True, debug=debug, log_level=ti.WARN)
+    if "TI_OFFLINE_CACHE_FILE_PATH" not in os.environ:  # Taichi reads the variable itself
+        kwargs["offline_cache_file_path"] = str(CACHE_DIR)
     if threads is not None:
         kwargs["cpu_max_num_threads"] = int(threads)
     ti.init(**kwargs)

@@ -1,33 +1,28 @@
-"""The LBM solver: fused pull-stream + collide on a lane layout, with boundaries, forcing and readouts.
+"""The LBM solver: public fields, boundaries, forcing and readouts around the shared lane-layout sweep.
 
 Everything here is in lattice units (dx = dt = 1, reference density 1); see units.py for SI conversion.
 Natural indexing (x, y[, z]) is used for every public field and array: cell (i, j[, k]) sits at
-coordinate (i, j[, k]).
+coordinate (i, j[, k]). The populations live in the lane layout described in stepper.py; a solver's
+internal fields come from a pool (storage.py), so a new solver of a configuration already compiled
+(any grid size that fits, any tau or C) reuses the kernels of a garbage-collected one.
 
-Memory layout (internal): the populations live in ONE field `f` of L-wide fp32 vectors, indexed
-(parity, direction, j). Lane l of block b holds x = l * (nx / L) + b, so one loop iteration updates L cells
-along x with vector instructions, and the periodic wrap in x is a lane rotation. j = (b * ny + y) * nz + z
-(3-D) or b * ny + y (2-D); each direction is padded so its stride is not a multiple of 4 KiB. The
-CPU loop is parallel over (block, y) with a serial loop over the last axis. Populations are stored
-shifted (g = f - w_i) and post-collision: a step pulls g from the neighbours (streaming, with the boundary
-rules of boundary.py), collides and writes the other parity.
-
-Forcing: `force` (natural layout, body-force density, lattice units) is read inside `force_box`
-(default: the whole domain; set `solver.force_box = (lo, hi)` to restrict the read to a box, e.g. an
-immersed body's bounding box, or `None` to ignore the field), plus the constant `body_force`.
-`rho`/`vel` are filled on request (compute_moments, compute_unforced_moments, density(), velocity()),
-not by step(): vel includes half the force (Guo), as the collision uses it.
+Forcing: `force` (natural layout, body-force density, lattice units) is read by step() inside
+`force_box` (default: the whole domain; set `solver.force_box = (lo, hi)` to restrict the read to a box,
+e.g. an immersed body's bounding box plus kernel support, or `None` to ignore the field), plus the
+constant `body_force`. The solver never clears `force`.
+`rho`/`vel` are written only by compute_unforced_moments (the IB then adds its forcing to `vel`);
+density()/velocity() return the state at time `steps` as numpy arrays, from the stored populations.
 """
 
 import numpy as np
 import taichi as ti
 
 from fidelity.lbm import boundary as bc
-from fidelity.lbm import runtime
-from fidelity.lbm.collision import check_operator, collide
-from fidelity.lbm.lattice import dot_c, get_lattice, moments
+from fidelity.lbm import runtime, storage
+from fidelity.lbm import stepper as st
+from fidelity.lbm.collision import check_operator
+from fidelity.lbm.lattice import get_lattice
 
-MODE_STEP, MODE_UNFORCED, MODE_FORCED = 0, 1, 2
 _PAD = 3  # vectors of padding per direction (breaks 4 KiB aliasing of the direction streams)
 
 
@@ -37,21 +32,46 @@ class LBMDivergenceError(RuntimeError):
 
 def _lane_count(nx: int, lanes: int | None) -> int:
     if lanes is not None:
-        if nx % lanes:
+        if lanes < 1 or nx % lanes:
             raise ValueError(f"nx = {nx} is not a multiple of lanes = {lanes}")
         return lanes
     return next(n for n in (8, 4, 2, 1) if nx % n == 0)
 
 
-@ti.data_oriented
+@ti.kernel
+def _gather_force(force: ti.template(), fl: ti.template(), nb: ti.i32, n1: ti.i32, n2: ti.i32,
+                  lo: ti.types.ndarray(), hi: ti.types.ndarray(), keep: ti.i32):
+    """Copy force (natural layout) into the lane-layout array fl inside [lo, hi); zeros if keep == 0."""
+    for I in ti.grouped(ti.ndrange(*[(lo[a], hi[a]) for a in ti.static(range(force.n))])):
+        j = (I[0] % nb) * n1 + I[1]
+        if ti.static(force.n == 3):
+            j = j * n2 + I[2]
+        v = force[I] * ti.cast(keep, ti.f32)
+        for a in ti.static(range(force.n)):
+            fl[a, j][I[0] // nb] = v[a]
+
+
+@ti.kernel
+def _copy_moments(rho_buf: ti.template(), vel_buf: ti.template(), rho: ti.template(), vel: ti.template(),
+                  lo: ti.types.ndarray(), hi: ti.types.ndarray()):
+    """rho/vel fields <- the moment buffers inside [lo, hi)."""
+    for I in ti.grouped(ti.ndrange(*[(lo[a], hi[a]) for a in ti.static(range(vel.n))])):
+        rho[I] = rho_buf[I]
+        vel[I] = vel_buf[I]
+
+
 class LBMSolver:
     """Lattice-Boltzmann fluid in a box (lattice units).
 
     shape: (nx, ny) for D2Q9 or (nx, ny, nz) for D3Q19; nu: lattice kinematic viscosity (> 0);
-    collision: "regularized" (default, robust) or "bgk"; smagorinsky: LES constant C (None or 0: off);
+    collision: "regularized" (default, robust), "recursive" (recursive regularization, slower) or "bgk";
+    smagorinsky: LES constant C (None or 0: off);
     boundaries: boundary.Boundaries (default: periodic everywhere); check_every: steps between divergence
     checks (0: never); body_force: constant force density added everywhere (e.g. a pressure gradient);
-    max_velocity: |u| above which the flow counts as diverged; lanes: cells per vector (default 8).
+    max_velocity: |u| above which the flow counts as diverged; lanes: cells per vector (default 8, or the
+    largest of 4, 2, 1 dividing nx; keep nx a multiple of 8 for speed).
+    Attributes besides the contract fields: force_box ((lo, hi) box where `force` is read, default the
+    whole domain, None: nowhere), tau, faces, steps.
     """
 
     def __init__(self, shape: tuple[int, ...], lattice: str = "D3Q19", nu: float = 0.01,
@@ -81,37 +101,34 @@ class LBMSolver:
         self.body_force = None if body_force is None else tuple(float(v) for v in body_force)
         if self.body_force is not None and len(self.body_force) != dim:
             raise ValueError(f"body_force needs {dim} components, got {body_force}")
-        self._has_body_force = self.body_force is not None
         self.L = _lane_count(shape[0], lanes)
         self.nb = shape[0] // self.L
         self.rest = shape[1:]
         self.ncb = self.nb * int(np.prod(self.rest))
         self.stride = self.ncb + _PAD
-        self._serial = runtime.is_cpu()
-        amb = lat.equilibrium(self.boundaries.ambient_rho, np.array(self.boundaries.ambient_u[:dim]))
-        self._g_ambient = [float(v) for v in amb - lat.w]
-        self._lane_offsets = [lane * self.nb for lane in range(self.L)]
-        self._has_sponge = any(f.sponge > 0 for f in self.faces)
-        self._tang = [[a for a in range(dim) if a != k // 2] for k in range(2 * dim)]
-        # static boundary tables per (direction, lane mode): candidate faces, free-slip ones, mirror subsets
-        self._cands, self._slip, self._mirrors = {}, {}, {}
-        for i in range(lat.q):
-            for vec in (True, False):
-                cands = bc.candidates(lat, self.faces, i, range(1, dim) if vec else range(dim))
-                slip = [k for k, cd in enumerate(cands) if cd.kind == "free_slip"]
-                self._cands[i, vec], self._slip[i, vec] = cands, slip
-                self._mirrors[i, vec] = [(sub, bc.mirrored(lat, i, [cands[k].axis for k in sub]))
-                                         for sub in bc.subsets(slip)]
+        self._stepper = st.get_stepper(lat, self.L, self.collision, self.smagorinsky > 0, self.faces,
+                                       self.boundaries.ambient_rho, tuple(self.boundaries.ambient_u),
+                                       self.body_force is not None, runtime.is_cpu())
 
-        self.f = ti.Vector.field(self.L, ti.f32, shape=(2, lat.q, self.stride))
         self.rho = ti.field(ti.f32, shape=shape)
         self.vel = ti.Vector.field(dim, ti.f32, shape=shape)
         self.force = ti.Vector.field(dim, ti.f32, shape=shape)
-        m = max(shape)
-        self.wall_u = ti.Vector.field(dim, ti.f32, shape=(2 * dim,) + (m,) * (dim - 1))
-        self._stat = ti.field(ti.f32, shape=())
-        self._boxes = ti.field(ti.i32, shape=(4, dim))  # [lo, hi) of the sweep, [lo, hi) of the force read
-        self._boxes_key = None
+        store = storage.acquire(self, self._stepper.key, self.L, lat.q, shape, self.stride)
+        self._f, self._fl, self._wall = store.f, store.fl, store.wall  # populations, force used, walls
+        self._rho_buf, self._vel_buf = store.rho_buf, store.vel_buf
+        self._stat = ti.ndarray(ti.f32, shape=(1,))
+        self._ip = ti.ndarray(ti.i32, shape=(st.N_IPARAMS,))
+        self._fp = ti.ndarray(ti.f32, shape=(st.N_FPARAMS,))
+        self._ip_host = np.zeros(st.N_IPARAMS, np.int32)
+        self._ip_host[: 1 + len(self.rest)] = (self.nb,) + self.rest
+        self._ip_host[st.I_N2] = self.rest[1] if dim == 3 else 1
+        fp = np.zeros(st.N_FPARAMS, np.float32)
+        fp[[st.F_TAU, st.F_SMAG, st.F_SPONGE]] = (self.tau, st.smagorinsky_coefficient(self.smagorinsky),
+                                                  self.boundaries.sponge_strength)
+        fp[st.F_BODY: st.F_BODY + dim] = self.body_force or (0.0,) * dim
+        self._fp.from_numpy(fp)
+        self._ip_key = None
+        self._gathered = None  # force box currently copied into the lane-layout force array
         self.force_box = (tuple([0] * dim), shape)
         self.steps = 0
         self._p = 0
@@ -124,11 +141,11 @@ class LBMSolver:
     def step(self, n: int = 1) -> None:
         """Advance n fused stream+collide steps with the current force field; checks divergence every
         `check_every` steps (raises LBMDivergenceError)."""
-        lo, hi = self._box(None)
-        flo, fhi = self._box(self.force_box) if self.force_box is not None else (lo, lo)
-        self._set_boxes(lo, hi, flo, fhi)
+        full = self._box(None)
+        fbox = self._gather()
+        self._set_params(full, fbox)
         for _ in range(int(n)):
-            self._sweep(self._p, MODE_STEP)
+            self._run(st.MODE_STEP)
             self._p ^= 1
             self.steps += 1
             if self.check_every and self.steps % self.check_every == 0:
@@ -137,21 +154,15 @@ class LBMSolver:
     def compute_unforced_moments(self, lo: tuple[int, ...], hi: tuple[int, ...]) -> None:
         """In the box [lo, hi) write into rho/vel the moments rho and sum c f / rho (WITHOUT the force) of
         the populations the next step() will collide."""
-        blo, bhi = self._box((lo, hi))
-        self._set_boxes(blo, bhi, blo, blo)
-        self._sweep(self._p, MODE_UNFORCED)
-
-    def compute_moments(self, lo: tuple[int, ...] | None = None, hi: tuple[int, ...] | None = None) -> None:
-        """As compute_unforced_moments, but vel = (sum c f + F/2) / rho with the current force (Guo);
-        default box: the whole domain."""
-        blo, bhi = self._box(None if lo is None else (lo, hi))
-        flo, fhi = self._box(self.force_box) if self.force_box is not None else (blo, blo)
-        self._set_boxes(blo, bhi, flo, fhi)
-        self._sweep(self._p, MODE_FORCED)
+        box = self._box((lo, hi))
+        if np.all(box[1] > box[0]):
+            self._set_params(box, (box[0], box[0]))
+            self._run(st.MODE_UNFORCED)
+            _copy_moments(self._rho_buf, self._vel_buf, self.rho, self.vel, *box)
 
     def initialize(self, rho: np.ndarray | float = 1.0, vel: np.ndarray | None = None) -> None:
         """Set every cell to the equilibrium of density rho (scalar or array of `shape`) and velocity vel
-        (array shape + (dim,), default 0); resets nothing else (steps keeps counting)."""
+        (array shape + (dim,), default 0); `steps` keeps counting."""
         rho = np.broadcast_to(np.asarray(rho, dtype=np.float64), self.shape)
         vel = np.zeros(self.shape + (self.dim,)) if vel is None else np.asarray(vel, dtype=np.float64)
         if vel.shape != self.shape + (self.dim,):
@@ -160,9 +171,9 @@ class LBMSolver:
 
     def populations(self) -> np.ndarray:
         """The populations the next step streams (post-collision), unshifted, float64 (Q, *shape)."""
-        lanes = self.f.to_numpy()[self._p, :, : self.ncb].astype(np.float64)
         q = self.lattice.q
-        g = lanes.reshape((q, self.nb) + self.rest + (self.L,))
+        g = self._f.to_numpy()[self._p, :, : self.ncb].astype(np.float64)
+        g = g.reshape((q, self.nb) + self.rest + (self.L,))
         g = np.moveaxis(g, -1, 1).reshape((q,) + self.shape)
         return g + self.lattice.w.reshape((-1,) + (1,) * self.dim)
 
@@ -173,28 +184,35 @@ class LBMSolver:
         if f.shape != (q,) + self.shape:
             raise ValueError(f"populations must have shape {(q,) + self.shape}, got {f.shape}")
         g = f - self.lattice.w.reshape((-1,) + (1,) * self.dim)
-        g = g.reshape((q, self.L, self.nb) + self.rest)
-        g = np.moveaxis(g, 1, -1).reshape(q, self.ncb, self.L)
-        full = np.zeros((2, q, self.stride, self.L), dtype=np.float32)
-        full[self._p, :, : self.ncb] = g
-        full[1 - self._p, :, : self.ncb] = g
-        self.f.from_numpy(full)
+        g = np.moveaxis(g.reshape((q, self.L, self.nb) + self.rest), 1, -1).reshape(q, self.ncb, self.L)
+        full = np.zeros((2, q, self._f.shape[2], self.L), dtype=np.float32)
+        full[:, :, : self.ncb] = g
+        self._f.from_numpy(full)
 
     def density(self) -> np.ndarray:
-        """Density field (shape), float64."""
-        self.compute_moments()
-        return self.rho.to_numpy().astype(np.float64)
+        """Density at time `steps` (shape), float64: the zeroth moment of the stored populations."""
+        return self.populations().sum(axis=0)
 
     def velocity(self) -> np.ndarray:
-        """Velocity field (shape + (dim,)), float64, including half the force (Guo)."""
-        self.compute_moments()
-        return self.vel.to_numpy().astype(np.float64)
+        """Velocity at time `steps` (shape + (dim,)), float64, including half the force of the last step:
+        u = (sum c f* - F/2) / rho from the post-collision populations f* (collision adds F to sum c f)."""
+        f = self.populations()
+        mom = np.einsum("qd,q...->...d", self.lattice.c.astype(np.float64), f) - 0.5 * self.last_force()
+        return mom / f.sum(axis=0)[..., None]
+
+    def last_force(self) -> np.ndarray:
+        """The force density the last step applied (force field inside force_box + body force),
+        float64 (shape + (dim,))."""
+        fl = self._fl.to_numpy()[:, : self.ncb].astype(np.float64)
+        fl = fl.reshape((self.dim, self.nb) + self.rest + (self.L,))
+        force = np.moveaxis(np.moveaxis(fl, -1, 1).reshape((self.dim,) + self.shape), 0, -1)
+        return force + np.asarray(self.body_force or (0.0,) * self.dim)
 
     def vorticity(self) -> np.ndarray:
-        """Vorticity by central differences (periodic axes wrap, others one-sided at the faces):
+        """Vorticity by second-order differences (np.gradient; one-sided at the box faces):
         2-D: (nx, ny) scalar dv/dx - du/dy; 3-D: (nx, ny, nz, 3)."""
         u = self.velocity()
-        d = [[self._diff(u[..., c], a) for a in range(self.dim)] for c in range(self.dim)]
+        d = [[np.gradient(u[..., c], axis=a) for a in range(self.dim)] for c in range(self.dim)]
         if self.dim == 2:
             return d[1][0] - d[0][1]
         return np.stack([d[2][1] - d[1][2], d[0][2] - d[2][0], d[1][0] - d[0][1]], axis=-1)
@@ -229,16 +247,16 @@ class LBMSolver:
                              "velocity_inlet or bounce_back with velocity=... to give it a velocity")
         tang = tuple(n for a, n in enumerate(self.shape) if a != k // 2)
         arr = np.broadcast_to(np.asarray(velocity, dtype=np.float32), tang + (self.dim,))
-        full = self.wall_u.to_numpy()
+        full = self._wall.to_numpy()
         full[(k,) + tuple(slice(0, n) for n in tang)] = arr
-        self.wall_u.from_numpy(full)
+        self._wall.from_numpy(full)
 
     def check(self) -> None:
         """Raise LBMDivergenceError naming the step, the cell and the largest velocity when the stored
         populations are non-finite, have rho <= 0, or |u| > max_velocity (one reduction kernel)."""
-        self._stat[None] = 0.0
-        self._check_kernel(self._p)
-        if self._stat[None] <= self.max_velocity**2:
+        self._stat.fill(0.0)
+        self._stepper.worst(self._f, self.ncb, self._p, self._stat)
+        if self._stat[0] <= self.max_velocity**2:
             return
         f = self.populations()
         rho = f.sum(axis=0)
@@ -269,299 +287,30 @@ class LBMSolver:
         hi = np.clip(hi, lo, self.shape).astype(np.int32)
         return lo, hi
 
-    def _set_boxes(self, *corners) -> None:
-        key = tuple(int(v) for c in corners for v in c)
-        if key != self._boxes_key:
-            self._boxes.from_numpy(np.array(key, dtype=np.int32).reshape(4, self.dim))
-            self._boxes_key = key
+    def _gather(self) -> tuple[np.ndarray, np.ndarray]:
+        """Copy the force field inside force_box into the lane layout (clearing the previous box if it
+        moved); returns the box."""
+        box = self._box(self.force_box) if self.force_box is not None else (np.zeros(self.dim, np.int32),) * 2
+        key = tuple(box[0]) + tuple(box[1])
+        if self._gathered is not None and self._gathered[0] != key:
+            _gather_force(self.force, self._fl, self.nb, *self._sizes(), *self._gathered[1], 0)
+        if np.all(box[1] > box[0]):
+            _gather_force(self.force, self._fl, self.nb, *self._sizes(), *box, 1)
+        self._gathered = (key, box)
+        return box
 
-    @staticmethod
-    def _diff(a: np.ndarray, axis: int) -> np.ndarray:
-        return np.gradient(a, axis=axis)
+    def _sizes(self) -> tuple[int, int]:
+        return self.rest[0], self.rest[1] if self.dim == 3 else 1
 
-    @ti.func
-    def _idx(self, b, r):
-        j = b * self.rest[0] + r[0]
-        if ti.static(self.dim == 3):
-            j = j * self.rest[1] + r[1]
-        return j
+    def _set_params(self, box, fbox) -> None:
+        ip = self._ip_host
+        for start, corner in zip((st.I_LO, st.I_HI, st.I_FLO, st.I_FHI), (*box, *fbox), strict=True):
+            ip[start: start + self.dim] = corner
+        key = ip.tobytes()
+        if key != self._ip_key:
+            self._ip.from_numpy(ip)
+            self._ip_key = key
 
-    @ti.func
-    def _lane_x(self, b):
-        return ti.Vector(self._lane_offsets, dt=ti.i32) + b
-
-    @ti.func
-    def _load(self, p, k, vec: ti.template(), cx: ti.template(), src):
-        """Population k at source `src`: natural coordinates in point mode; in lane mode src[0] is the
-        current block and the x shift -cx is applied as a block shift (lane rotation at the wrap)."""
-        r = [src[a] for a in ti.static(range(1, self.dim))]
-        res = self._zero(vec)
-        if ti.static(not vec):
-            xs = src[0]
-            res = ti.Vector([self.f[p, k, self._idx(xs % self.nb, r)][xs // self.nb]])
-        elif ti.static(cx == 0):
-            res = self.f[p, k, self._idx(src[0], r)]
-        elif ti.static(cx == 1):  # source x - 1: previous block, or the last block rotated by one lane
-            b = src[0]
-            v = self.f[p, k, self._idx(ti.select(b > 0, b - 1, self.nb - 1), r)]
-            res = ti.select(b > 0, v, ti.Vector([v[(lane - 1) % self.L] for lane in ti.static(range(self.L))]))
-        else:  # source x + 1: next block, or the first block rotated by one lane
-            b = src[0]
-            v = self.f[p, k, self._idx(ti.select(b < self.nb - 1, b + 1, 0), r)]
-            res = ti.select(b < self.nb - 1, v,
-                            ti.Vector([v[(lane + 1) % self.L] for lane in ti.static(range(self.L))]))
-        return res
-
-    @ti.func
-    def _zero(self, vec: ti.template()):
-        return ti.Vector([0.0] * (self.L if ti.static(vec) else 1), dt=ti.f32)
-
-    @ti.func
-    def _shift(self, pos, a: ti.template(), c: ti.template()):
-        """Coordinate pos[a] - c, wrapped when axis a is periodic."""
-        s = pos[a] - c
-        if ti.static(c != 0):
-            if ti.static(self.faces[2 * a].kind == "periodic"):
-                s = ti.select(s < 0, s + self.shape[a], ti.select(s >= self.shape[a], s - self.shape[a], s))
-        return s
-
-    @ti.func
-    def _nat(self, vec: ti.template(), pos):
-        """Natural coordinates of the cell(s): lane-vector x in lane mode."""
-        if ti.static(vec):
-            return [self._lane_x(pos[0])] + [pos[a] for a in ti.static(range(1, self.dim))]
-        else:
-            return [pos[a] for a in ti.static(range(self.dim))]
-
-    @ti.func
-    def _lane_pos(self, vec: ti.template(), pos, lane: ti.template()):
-        """Natural (scalar) coordinates of lane `lane` of the cell(s) pos."""
-        if ti.static(vec):
-            return [pos[0] + ti.static(self._lane_offsets[lane])] + [pos[a] for a in ti.static(range(1, self.dim))]
-        else:
-            return [pos[a] for a in ti.static(range(self.dim))]
-
-    @ti.func
-    def _pull(self, p, i: ti.template(), vec: ti.template(), pos):
-        """Pre-collision population i of the cell(s) at pos, streamed with the boundary rules.
-        vec: lane mode (pos[0] is the block, x faces are handled by the caller) or point mode (natural)."""
-        cands = ti.static(self._cands[i, vec])
-        res = self._zero(vec)
-        if ti.static(len(cands) == 0):
-            src = [pos[0]] + [self._shift(pos, a, int(self.lattice.c[i][a])) for a in ti.static(range(1, self.dim))]
-            if ti.static(not vec):
-                src[0] = self._shift(pos, 0, int(self.lattice.c[i][0]))
-            res = self._load(p, i, vec, int(self.lattice.c[i][0]), src)
-        else:
-            outs = [self._outside(pos, cd) for cd in ti.static(cands)]
-            code = 0
-            for k in ti.static(range(len(cands) - 1, -1, -1)):
-                if ti.static(cands[k].kind != "free_slip"):
-                    code = ti.select(outs[k], k + 1, code)
-            if code == 0:
-                res = self._stream_slip(p, i, vec, pos, outs)
-            for k in ti.static(range(len(cands))):
-                if ti.static(cands[k].kind != "free_slip"):
-                    if code == k + 1:
-                        res = self._rule(p, i, vec, pos, cands[k])
-        return res
-
-    @ti.func
-    def _outside(self, pos, cd: ti.template()):
-        """True when the source of a population entering through face cd lies beyond it."""
-        res = pos[cd.axis] == 0
-        if ti.static(cd.face % 2 == 1):
-            res = pos[cd.axis] == self.shape[cd.axis] - 1
-        return res
-
-    @ti.func
-    def _stream_slip(self, p, i: ti.template(), vec: ti.template(), pos, outs):
-        """Streaming, with specular reflection on the free-slip faces the source lies beyond."""
-        cands = ti.static(self._cands[i, vec])
-        slip = ti.static(self._slip[i, vec])
-        direction = i
-        for m in ti.static(range(len(self._mirrors[i, vec]))):
-            sub, mirror = ti.static(self._mirrors[i, vec][m])
-            hit = True
-            for k in ti.static(slip):
-                if ti.static(k in sub):
-                    hit = hit and outs[k]
-                else:
-                    hit = hit and not outs[k]
-            direction = ti.select(hit, mirror, direction)
-        src = [pos[0]] + [self._shift(pos, a, int(self.lattice.c[i][a])) for a in ti.static(range(1, self.dim))]
-        if ti.static(not vec):
-            src[0] = self._shift(pos, 0, int(self.lattice.c[i][0]))
-        for k in ti.static(slip):
-            a = ti.static(cands[k].axis)
-            src[a] = ti.select(outs[k], pos[a], src[a])
-        return self._load(p, direction, vec, int(self.lattice.c[i][0]), src)
-
-    @ti.func
-    def _own(self, p, k: ti.template(), vec: ti.template(), pos):
-        return self._load(p, k, vec, 0, pos)
-
-    @ti.func
-    def _rule(self, p, i: ti.template(), vec: ti.template(), pos, cd: ti.template()):
-        """Population i entering through the non-periodic, non-free-slip face cd."""
-        wi = ti.static(float(self.lattice.w[i]))
-        opp = ti.static(int(self.lattice.opposite[i]))
-        res = self._zero(vec)
-        if ti.static(cd.kind == "far_field"):
-            res = self._zero(vec) + ti.static(self._g_ambient[i])
-        elif ti.static(cd.kind in ("bounce_back", "velocity_inlet")):
-            res = self._own(p, opp, vec, pos)
-            if ti.static(cd.spec.moving):
-                uw = self._wall_velocity(vec, pos, cd)
-                res += ti.static(6.0 * wi) * dot_c(self.lattice, i, uw)
-        else:  # outflow: anti-bounce-back at density rho_out, velocity of the boundary cell
-            own = [self._own(p, k, vec, pos) for k in ti.static(range(self.lattice.q))]
-            drho, j = moments(self.lattice, own)
-            u = [j[a] / (1.0 + drho) for a in ti.static(range(self.lattice.dim))]
-            uu = u[0] * u[0]
-            for a in ti.static(range(1, self.lattice.dim)):
-                uu += u[a] * u[a]
-            cu = dot_c(self.lattice, i, u)
-            rho_out = ti.static(float(cd.spec.rho))
-            res = -own[opp] - ti.static(2.0 * wi) + ti.static(2.0 * wi * rho_out) * (1.0 + 4.5 * cu * cu - 1.5 * uu)
-        return res
-
-    @ti.func
-    def _wall_velocity(self, vec: ti.template(), pos, cd: ti.template()):
-        """Wall velocity components (list of dim) of face cd at the cell(s) pos."""
-        tang = ti.static(self._tang[cd.face])
-        n = ti.static(self.L if vec else 1)
-        comps = [self._zero(vec) for _ in ti.static(range(self.dim))]
-        for lane in ti.static(range(n)):
-            nat = self._lane_pos(vec, pos, lane)
-            idx = [nat[a] for a in ti.static(tang)]
-            if ti.static(self.dim == 2):
-                w = self.wall_u[cd.face, idx[0]]
-                for a in ti.static(range(self.dim)):
-                    comps[a][lane] = w[a]
-            else:
-                w = self.wall_u[cd.face, idx[0], idx[1]]
-                for a in ti.static(range(self.dim)):
-                    comps[a][lane] = w[a]
-        return comps
-
-    @ti.func
-    def _read_force(self, b, r, flo, fhi):
-        """Force components (lane vectors) of the cells of block b, row r: the force field inside the
-        force box, plus the constant body force."""
-        xs = self._lane_x(b)
-        fm = ti.Matrix.zero(ti.f32, self.lattice.dim, self.L)
-        inside = True
-        for a in ti.static(range(1, self.lattice.dim)):
-            inside = inside and flo[a] <= r[a - 1] and r[a - 1] < fhi[a]
-        if inside:
-            for lane in ti.static(range(self.L)):
-                x = xs[lane]
-                if flo[0] <= x and x < fhi[0]:
-                    fv = self._force_at(x, r)
-                    for a in ti.static(range(self.lattice.dim)):
-                        fm[a, lane] = fv[a]
-        comps = [ti.Vector([fm[a, lane] for lane in ti.static(range(self.L))]) for a in ti.static(range(self.lattice.dim))]
-        if ti.static(self._has_body_force):
-            for a in ti.static(range(self.lattice.dim)):
-                comps[a] += ti.static(self.body_force[a])
-        return comps
-
-    @ti.func
-    def _force_at(self, x, r):
-        res = ti.Vector([0.0] * self.dim)
-        if ti.static(self.dim == 2):
-            res = self.force[x, r[0]]
-        else:
-            res = self.force[x, r[0], r[1]]
-        return res
-
-    @ti.func
-    def _write_moments(self, b, r, lo, hi, drho, u):
-        xs = self._lane_x(b)
-        for lane in ti.static(range(self.L)):
-            x = xs[lane]
-            if lo[0] <= x and x < hi[0]:
-                uv = ti.Vector([u[a][lane] for a in ti.static(range(self.dim))])
-                if ti.static(self.dim == 2):
-                    self.rho[x, r[0]] = 1.0 + drho[lane]
-                    self.vel[x, r[0]] = uv
-                else:
-                    self.rho[x, r[0], r[1]] = 1.0 + drho[lane]
-                    self.vel[x, r[0], r[1]] = uv
-
-    @ti.func
-    def _cell(self, p, mode: ti.template(), b, r, lo, hi, flo, fhi):
-        """Update (or take the moments of) the L cells of block b, row r (rest coordinates)."""
-        pos = [b] + r
-        g = [self._pull(p, i, True, pos) for i in ti.static(range(self.lattice.q))]
-        if ti.static(self.faces[0].kind != "periodic"):
-            if b == 0:
-                for i in ti.static(range(self.lattice.q)):
-                    if ti.static(self.lattice.c[i][0] == 1):
-                        g[i][0] = self._pull(p, i, False, [0] + r)[0]
-            if b == self.nb - 1:
-                for i in ti.static(range(self.lattice.q)):
-                    if ti.static(self.lattice.c[i][0] == -1):
-                        g[i][self.L - 1] = self._pull(p, i, False, [self.shape[0] - 1] + r)[0]
-        drho, j = moments(self.lattice, g)
-        if ti.static(mode == MODE_UNFORCED):
-            inv = 1.0 / (1.0 + drho)
-            self._write_moments(b, r, lo, hi, drho, [j[a] * inv for a in ti.static(range(self.lattice.dim))])
-        else:
-            force = self._read_force(b, r, flo, fhi)
-            inv = 1.0 / (1.0 + drho)
-            u = [(j[a] + 0.5 * force[a]) * inv for a in ti.static(range(self.lattice.dim))]
-            if ti.static(mode == MODE_FORCED):
-                self._write_moments(b, r, lo, hi, drho, u)
-            else:
-                out = collide(self.lattice, self.collision, self.tau, self.smagorinsky, g, drho, u, force)
-                if ti.static(self._has_sponge):
-                    sigma = bc.sponge_sigma(self.faces, self.shape, self.boundaries.sponge_strength,
-                                            self._nat(True, pos))
-                    for i in ti.static(range(self.lattice.q)):
-                        out[i] -= sigma * (out[i] - ti.static(self._g_ambient[i]))
-                idx = self._idx(b, r)
-                for i in ti.static(range(self.lattice.q)):
-                    self.f[1 - p, i, idx] = out[i]
-
-    @ti.kernel
-    def _sweep(self, p: ti.i32, mode: ti.template()):
-        lov = ti.Vector([self._boxes[0, a] for a in ti.static(range(self.dim))])
-        hiv = ti.Vector([self._boxes[1, a] for a in ti.static(range(self.dim))])
-        flov = ti.Vector([self._boxes[2, a] for a in ti.static(range(self.dim))])
-        fhiv = ti.Vector([self._boxes[3, a] for a in ti.static(range(self.dim))])
-        if ti.static(self.dim == 2):
-            if ti.static(self._serial):
-                for b in range(self.nb):
-                    for y in range(lov[1], hiv[1]):
-                        self._cell(p, mode, b, [y], lov, hiv, flov, fhiv)
-            else:
-                for b, y in ti.ndrange(self.nb, (lov[1], hiv[1])):
-                    self._cell(p, mode, b, [y], lov, hiv, flov, fhiv)
-        else:
-            if ti.static(self._serial):
-                for b, y in ti.ndrange(self.nb, (lov[1], hiv[1])):
-                    for z in range(lov[2], hiv[2]):
-                        self._cell(p, mode, b, [y, z], lov, hiv, flov, fhiv)
-            else:
-                for b, y, z in ti.ndrange(self.nb, (lov[1], hiv[1]), (lov[2], hiv[2])):
-                    self._cell(p, mode, b, [y, z], lov, hiv, flov, fhiv)
-
-    @ti.kernel
-    def _check_kernel(self, p: ti.i32):
-        for j in range(self.ncb):
-            g = [self.f[p, i, j] for i in ti.static(range(self.lattice.q))]
-            drho, mom = moments(self.lattice, g)
-            rho = 1.0 + drho
-            m2 = mom[0] * mom[0]
-            for a in ti.static(range(1, self.lattice.dim)):
-                m2 += mom[a] * mom[a]
-            u2 = m2 / (rho * rho)
-            worst = 0.0
-            for lane in ti.static(range(self.L)):
-                bits = ti.bit_cast(u2[lane], ti.u32) & ti.u32(0x7F800000)
-                bad = bits == ti.u32(0x7F800000) or rho[lane] <= 0.0
-                worst = ti.max(worst, ti.select(bad, 1.0e30, u2[lane]))
-            ti.atomic_max(self._stat[None], worst)
-
+    def _run(self, mode: int) -> None:
+        self._stepper.sweep(self._f, self._fl, self._wall, self._rho_buf, self._vel_buf, self._ip, self._fp,
+                            self._p, mode)

@@ -35,7 +35,7 @@ class Units:
 
     @classmethod
     def from_speed(cls, dx: float, speed: float, lattice_speed: float = 0.1, nu: float = 1.0e-6,
-                   rho: float = 1000.0) -> "Units":
+                   rho: float = 1000.0) -> Units:
         """Choose dt so that the physical `speed` [m/s] maps to `lattice_speed` (cells per step)."""
         if speed <= 0:
             raise ValueError(f"speed must be > 0 m/s, got {speed}")

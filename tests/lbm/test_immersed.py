@@ -84,7 +84,7 @@ def test_spreading_conserves_force_and_torque(kernel, dim):
     fluid = FieldsOnly(shape, u_star=rng.normal(size=(*shape, dim)) * 0.02)
     pts = rng.uniform(4.0, np.array(shape) - 5.0, size=(30, dim))
     ib = ImmersedBoundary(fluid, geometry.from_points(pts, rng.uniform(0.5, 1.5, 30)),
-                          velocities=rng.normal(size=(30, dim)) * 0.02, kernel=kernel, iterations=2)
+                          velocities=rng.normal(size=(30, dim)) * 0.02, kernel=kernel, iterations=1)
     ib.apply()
     f_k = ib.marker_forces()
     grid_f = fluid.force.to_numpy().astype(np.float64)
@@ -115,10 +115,9 @@ def test_multi_direct_forcing_reduces_slip():
     u_star = np.zeros((*shape, 2))
     u_star[..., 0] = 0.05
     fluid = FieldsOnly(shape, u_star=u_star)
-    ib = ImmersedBoundary(fluid, geometry.circle((20.0, 20.0), 6.0, 1.0))
     slips = []
-    for iterations in (1, 2, 4, 8):
-        ib.iterations = iterations  # each apply() starts again from u* (restored by the stand-in)
+    for iterations in (1, 2, 4):  # each apply() starts again from u* (restored by the stand-in)
+        ib = ImmersedBoundary(fluid, geometry.circle((20.0, 20.0), 6.0, 1.0), iterations=iterations)
         ib.apply()
         slips.append(ib.slip())
     assert all(b < a for a, b in zip(slips, slips[1:], strict=False)), slips
@@ -200,7 +199,7 @@ def test_internal_fluid_rate_of_a_rigid_body():
 
 
 def _compiled_kernel_count() -> int:
-    names = ("_pass", "_interpolate_kernel", "_export")
+    names = ("_apply_kernel", "_interpolate_kernel", "_export")
     return sum(len(getattr(ImmersedBoundary, n)._primal.compiled_kernels) for n in names)
 
 

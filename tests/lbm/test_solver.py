@@ -90,12 +90,44 @@ def test_force_adds_exactly_its_momentum(production3d):
     force[4:7, 2:5, 3:6] = (1e-4, -2e-4, 5e-5)
     solver.force.from_numpy(force)
     p0 = solver.total_momentum()
-    solver.step(2)
+    solver.step(2)  # default force_box: the whole domain
+    solver.force_box = ((3, 1, 2), (8, 6, 7))  # a box around the forced cells: same result, rows skipped
+    solver.step(1)
+    solver.force_box = ((0, 0, 0), (16, 5, 8))  # cuts the forced region: only the part inside counts
+    solver.step(1)
+    inside = force[:, :5].sum(axis=(0, 1, 2))
+    assert np.allclose(solver.total_momentum() - p0, 3 * force.sum(axis=(0, 1, 2)) + inside, atol=2e-6)
+    solver.force_box = (0, 0, 0), solver.shape
     solver.force.fill(0)
-    assert np.allclose(solver.total_momentum() - p0, 2 * force.sum(axis=(0, 1, 2)), atol=2e-6)
 
 
-def test_moment_readouts_and_unforced_moments():
+def test_recursive_regularization_conserves_and_forces():
+    """The recursive-regularized operator (third-order terms) keeps mass and takes sum(F) per step."""
+    solver = LBMSolver((16, 8), lattice="D2Q9", nu=1e-4, collision="recursive", smagorinsky=0.1)
+    random_state(solver, seed=10, du=0.05)
+    force = np.zeros((16, 8, 2), np.float32)
+    force[5:9, 2:6] = (2e-4, -1e-4)
+    solver.force.from_numpy(force)
+    m0, p0 = solver.total_mass(), solver.total_momentum()
+    solver.step(50)
+    assert abs(solver.total_mass() - m0) / m0 < 1e-6
+    assert np.allclose(solver.total_momentum() - p0, 50 * force.sum(axis=(0, 1)), atol=1e-5)
+
+
+def test_velocity_readout_is_the_guo_velocity_of_the_last_step():
+    """Uniform force on fluid at rest in a periodic box: after n steps u = (n - 1/2) F / rho exactly."""
+    solver = LBMSolver((16, 8), lattice="D2Q9", nu=0.05)
+    force = np.zeros((16, 8, 2), np.float32)
+    force[..., 0], force[..., 1] = 1e-4, -2e-5
+    solver.force.from_numpy(force)
+    solver.step(10)
+    assert np.allclose(solver.density(), 1.0, atol=1e-6)
+    assert np.allclose(solver.velocity(), 9.5 * force, atol=1e-7)
+    assert np.allclose(solver.last_force(), force)
+    assert solver.vorticity().shape == (16, 8) and np.abs(solver.vorticity()).max() < 1e-6
+
+
+def test_unforced_moments_are_those_of_the_streamed_populations():
     solver = LBMSolver((16, 8), lattice="D2Q9", nu=0.05)
     random_state(solver, seed=8)
     solver.step(2)
@@ -103,59 +135,49 @@ def test_moment_readouts_and_unforced_moments():
     streamed = np.stack([np.roll(pre[i], shift=tuple(D2Q9.c[i]), axis=(0, 1)) for i in range(9)])
     rho = streamed.sum(0)
     u = np.einsum("qd,q...->...d", D2Q9.c, streamed) / rho[..., None]
-    force = np.zeros((16, 8, 2), np.float32)
-    force[..., 0] = 1e-3
-    solver.force.from_numpy(force)
-    assert np.allclose(solver.density(), rho, atol=1e-6)
-    assert np.allclose(solver.velocity(), u + 0.5 * force / rho[..., None], atol=1e-6)
+    solver.force.fill(1e-3)  # must not enter
     solver.rho.fill(-1.0)
     solver.compute_unforced_moments((3, 2), (11, 6))
     got = solver.rho.to_numpy()
     assert np.allclose(got[3:11, 2:6], rho[3:11, 2:6], atol=1e-6)
     assert np.all(got[:3] == -1) and np.all(got[11:] == -1) and np.all(got[:, 6:] == -1)
     assert np.allclose(solver.vel.to_numpy()[3:11, 2:6], u[3:11, 2:6], atol=1e-6)
-    w = solver.vorticity()
-    assert w.shape == (16, 8) and np.isfinite(w).all()
 
 
-def _single_population(solver, cell, direction, amount=1e-3):
-    """Rest state plus `amount` in one population of one cell."""
-    lat = solver.lattice
-    f = np.broadcast_to(lat.w.reshape((-1,) + (1,) * solver.dim), (lat.q,) + solver.shape).copy()
-    f[(direction,) + cell] += amount
-    solver.set_populations(f)
-
-
-@pytest.mark.parametrize("lanes", [8, 1])
-@pytest.mark.parametrize("face,kind", [("y-", "bounce_back"), ("x+", "bounce_back"),
-                                       ("y-", "free_slip"), ("x+", "free_slip")])
-def test_wall_rules_send_population_back(face, kind, lanes):
+@pytest.mark.parametrize("x_kind,y_kind", [("bounce_back", "free_slip"), ("free_slip", "bounce_back")])
+def test_wall_rules_send_populations_back(x_kind, y_kind):
     """A population leaving through a wall comes back in the same step: bounce-back reverses it in the
-    same cell, free slip mirrors its normal component (it lands one cell along the wall)."""
-    faces = {n: Face(kind) for n in (face[0] + "-", face[0] + "+")}
+    same cell, free slip mirrors its normal component (it lands one cell along the wall). One diagonal
+    population per face (x faces: point mode on the edge lanes; y faces: whole lane vectors)."""
+    kinds = {"x": x_kind, "y": y_kind}
+    faces = {f"{a}{s}": Face(kinds[a]) for a in "xy" for s in "-+"}
     solver = LBMSolver((16, 8), lattice="D2Q9", nu=1e3, collision="bgk", smagorinsky=None,
-                       boundaries=Boundaries(faces=faces), lanes=lanes)
+                       boundaries=Boundaries(faces=faces))
     lat = solver.lattice
-    axis = "xy".index(face[0])
-    sign = -1 if face[1] == "-" else 1
-    c = np.zeros(2, int)
-    c[axis], c[1 - axis] = sign, 1  # diagonal towards the wall, +1 along it
-    i = int(np.flatnonzero((lat.c == c).all(axis=1))[0])
-    cell = [5, 4]
-    cell[axis] = 0 if sign < 0 else solver.shape[axis] - 1
-    _single_population(solver, tuple(cell), i)
+    shots = []  # (direction, cell, expected direction, expected cell)
+    for face in ("x-", "x+", "y-", "y+"):
+        axis, sign = "xy".index(face[0]), (-1 if face[1] == "-" else 1)
+        c = np.zeros(2, int)
+        c[axis], c[1 - axis] = sign, 1  # diagonal towards the wall, +1 along it
+        i = int(np.flatnonzero((lat.c == c).all(axis=1))[0])
+        cell = [5, 3]
+        cell[axis] = 0 if sign < 0 else solver.shape[axis] - 1
+        if kinds[face[0]] == "bounce_back":
+            shots.append((i, tuple(cell), int(lat.opposite[i]), tuple(cell)))
+        else:
+            dest = list(cell)
+            dest[1 - axis] += 1
+            shots.append((i, tuple(cell), int(lat.mirror(axis)[i]), tuple(dest)))
+    f = np.broadcast_to(lat.w.reshape(-1, 1, 1), (lat.q, 16, 8)).copy()
+    for i, cell, _, _ in shots:
+        f[(i,) + cell] += 1e-3
+    solver.set_populations(f)
     solver.step(1)
-    f = solver.populations() - lat.w.reshape(-1, 1, 1)
-    if kind == "bounce_back":
-        j, dest = int(lat.opposite[i]), tuple(cell)
-    else:
-        j = int(lat.mirror(axis)[i])
-        dest = list(cell)
-        dest[1 - axis] += 1
-        dest = tuple(dest)
-    # the arriving population relaxes with omega = 1/tau ~ 3e-4; 99 % of it is where the rule says
-    assert f[(j,) + dest] == pytest.approx(1e-3, rel=0.01)
-    assert abs(f.sum() - 1e-3) < 1e-8  # the wall conserves mass
+    g = solver.populations() - lat.w.reshape(-1, 1, 1)
+    for _, _, j, dest in shots:
+        # the arriving population relaxes with omega = 1/tau ~ 3e-4; 99 % of it is where the rule says
+        assert g[(j,) + dest] == pytest.approx(1e-3, rel=0.01)
+    assert abs(g.sum() - 4e-3) < 1e-8  # the walls conserve mass
 
 
 def test_lanes_do_not_change_results_with_all_boundary_kinds():
@@ -179,6 +201,18 @@ def test_uniform_flow_stays_uniform_along_free_slip_walls():
     vel[..., 0] = 0.05
     solver.initialize(1.0, vel)
     solver.step(200)
+    assert np.abs(solver.velocity() - vel).max() < 1e-6
+    assert np.abs(solver.density() - 1).max() < 1e-6
+
+
+def test_uniform_stream_passes_far_field_faces_and_sponges_unchanged():
+    """The ambient stream itself is a fixed point of far-field faces + sponge layers (x faces in point
+    mode, y faces on lane vectors)."""
+    bnd = Boundaries.all("far_field", sponge=4, dim=2, ambient_u=(0.05, -0.02))
+    solver = LBMSolver((32, 16), lattice="D2Q9", nu=0.01, boundaries=bnd)
+    vel = np.broadcast_to(np.array([0.05, -0.02]), (32, 16, 2))
+    solver.initialize(1.0, vel)
+    solver.step(100)
     assert np.abs(solver.velocity() - vel).max() < 1e-6
     assert np.abs(solver.density() - 1).max() < 1e-6
 
@@ -216,14 +250,17 @@ def test_divergence_error_names_step_cell_and_velocity():
     f = solver.populations()
     f[:, 9, 3] = np.nan
     solver.set_populations(f)
-    with pytest.raises(LBMDivergenceError, match=r"step 10: non-finite.* at cell \(\d+, \d+\); largest finite \|u\|"):
+    message = r"step 10: non-finite.* at cell \(\d+, \d+\); largest finite \|u\|"
+    with pytest.raises(LBMDivergenceError, match=message):
         solver.step(25)
     assert solver.steps == 10
     runaway = LBMSolver((16, 8), lattice="D2Q9", nu=0.05, check_every=1, max_velocity=0.3)
     vel = np.zeros((16, 8, 2))
+    vel[10:14, 3:7] = (0.35, 0.0)
     vel[12, 5] = (0.4, 0.0)
     runaway.initialize(1.0, vel)
-    with pytest.raises(LBMDivergenceError, match=r"step 1: runaway velocity.* at cell \(1[23], 5\); largest finite \|u\| = 0\.[23]"):
+    message = r"step 1: runaway velocity.* at cell \(1[0-3], [3-6]\); largest finite \|u\| = 0\.3"
+    with pytest.raises(LBMDivergenceError, match=message):
         runaway.step(1)
 
 

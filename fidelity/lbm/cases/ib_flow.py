@@ -41,6 +41,20 @@ def run_with_forces(solver, ib: ImmersedBoundary, steps: int, scale: float, ever
     return np.array(rec_steps), np.array(rec)
 
 
+def ramp_in(ib: ImmersedBoundary, start_velocity: np.ndarray, steps: int) -> Callable[[int], None]:
+    """Marker hook bringing a fixed body in smoothly: marker velocity (1 − r) start_velocity with
+    r = sin²(π (n − 1) / 2 steps) at step n, then at rest. Started from the undisturbed flow, this avoids
+    the pressure pulse of an impulsive start, which rings weakly damped acoustic modes for a long time."""
+    rest = ib.positions.copy()
+
+    def move(n: int) -> None:
+        if n <= steps + 1:
+            r = np.sin(0.5 * np.pi * min(1.0, (n - 1) / max(steps, 1))) ** 2
+            ib.set_markers(rest, (1.0 - r) * start_velocity)
+
+    return move
+
+
 def tail_mean(values: np.ndarray, fraction: float) -> np.ndarray:
     """Mean over the last `fraction` of the samples (axis 0)."""
     k = max(1, int(round(len(values) * fraction)))

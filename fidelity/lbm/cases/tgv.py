@@ -2,11 +2,15 @@
 
 The planar vortex u = -U cos(kx) sin(ky), v = U sin(kx) cos(ky) (k = 2 pi / N, periodic box, in the x-y
 plane; 3-D runs use D3Q19 with a few cells along z) is an exact Navier-Stokes solution whose velocity
-amplitude decays as exp(-2 nu k^2 t). Density starts from the exact pressure, rho = 1 + 3 p with
-p = -U^2/4 (cos 2kx + cos 2ky).
+amplitude decays as exp(-2 nu k^2 t). The populations start from the exact pressure, rho = 1 + 3 p with
+p = -U^2/4 (cos 2kx + cos 2ky), and the exact velocity gradient: stored (post-collision) populations
+f = f_eq - 3 (tau - 1) w_i rho Q_i : grad u with Q_i = c_i c_i - I/3, so there is no start-up transient.
 - decay rate: fitted from the amplitude between 10 % and 60 % of one decay time, vs 2 nu k^2 (1 %).
-- convergence: L2 velocity error at one decay time for N, 2N, 4N in diffusive scaling (nu fixed,
-  U proportional to 1/N, so Re and the physical time are fixed); the observed order vs 2.0.
+- convergence: L2 velocity error at one decay time for N = 16..48 (quick: 16..32) in diffusive scaling
+  (nu fixed, U proportional to 1/N, so Re and the physical time are fixed); the observed order (least
+  squares over the resolutions) vs 2.0 (pass: >= 1.8). Finer grids need N^2 more steps, and from N = 64
+  (> 2,600 steps) the fp32 round-off of the populations, ~2e-4 in the L2 error at one decay time, is as
+  large as the truncation error (N = 64: 1.7e-4, N = 128: 2.1e-4 measured), so they are left out.
 """
 
 import math
@@ -34,6 +38,26 @@ def tgv_fields(n: int, u0: float, dim: int, nz: int = 4):
     return rho, vel
 
 
+def tgv_gradient(n: int, u0: float) -> np.ndarray:
+    """Exact velocity gradient G[..., a, b] = d u_b / d x_a of the planar vortex, (n, n, 2, 2)."""
+    k = 2 * math.pi / n
+    x = np.arange(n)[:, None]
+    y = np.arange(n)[None, :]
+    ss = u0 * k * np.sin(k * x) * np.sin(k * y)
+    cc = u0 * k * np.cos(k * x) * np.cos(k * y)
+    return np.stack([np.stack([ss, cc], -1), np.stack([-cc, -ss], -1)], -2)
+
+
+def start_populations(lat, rho, vel, grad, tau):
+    """Post-collision populations of a flow with velocity gradient grad (..., dim, dim), BGK/regularized
+    first-order non-equilibrium: f = f_eq - 3 (tau - 1) w rho Q:grad u."""
+    c = lat.c.astype(float)
+    q = np.einsum("ia,ib->iab", c, c) - np.eye(lat.dim) / 3
+    qg = np.einsum("iab,...ab->i...", q, grad)
+    w = lat.w.reshape((-1,) + (1,) * rho.ndim)
+    return lat.equilibrium(rho, vel) - 3 * (tau - 1) * w * rho * qg
+
+
 def run_tgv(n: int, dim: int, nu: float, u0: float, collision: str, t_end: float, samples: int = 1):
     """Run the vortex to t_end (steps); return (times, amplitudes A(t)/U, final L2 error, k)."""
     lattice = "D2Q9" if dim == 2 else "D3Q19"
@@ -41,7 +65,10 @@ def run_tgv(n: int, dim: int, nu: float, u0: float, collision: str, t_end: float
     solver = LBMSolver(shape, lattice=lattice, nu=nu, collision=collision, smagorinsky=None)
     solver.force_box = None
     rho, vel = tgv_fields(n, u0, dim, nz=shape[-1])
-    solver.initialize(rho, vel)
+    grad = tgv_gradient(n, u0)
+    if dim == 3:
+        grad = np.repeat(np.pad(grad, ((0, 0), (0, 0), (0, 1), (0, 1)))[:, :, None], shape[-1], axis=2)
+    solver.set_populations(start_populations(solver.lattice, rho, vel, grad, solver.tau))
     ref = vel.reshape(-1, dim)
     k = 2 * math.pi / n
     times = np.linspace(0, t_end, samples + 1).round().astype(int)
@@ -65,26 +92,34 @@ def tgv_case(name: str, dim: int, quick: bool, collision: str = "bgk", nu: float
     sel = times >= 0.1 * t_decay
     rate = -np.polyfit(times[sel], np.log(amps[sel]), 1)[0]
     rows.append(row(name, f"decay rate 2nu k^2, N={n}, {collision}", 2 * nu * k * k, rate, tol=0.01))
-    sizes = [8, 16, 32] if quick else [16, 32, 64, 128]
+    sizes = [32, 24, 16] if quick else [48, 32, 24, 16]  # largest first: the smaller grids reuse its fields
     errs = []
     for m in sizes:
         km = 2 * math.pi / m
-        _, _, err, _ = run_tgv(m, dim, nu, u0 * sizes[0] / m * 2, collision, 1 / (2 * nu * km * km))
+        u_m = 2 * u0 * min(sizes) / m  # diffusive scaling: 0.08 on the coarsest grid
+        _, _, err, _ = run_tgv(m, dim, nu, u_m, collision, 1 / (2 * nu * km * km))
         errs.append(err)
     order = -np.polyfit(np.log(sizes), np.log(errs), 1)[0]
     note = "L2 errors " + ", ".join(f"N={m}: {e:.3g}" for m, e in zip(sizes, errs, strict=True))
-    rows.append(row(name, f"convergence order (N={sizes[0]}..{sizes[-1]}), {collision}", 2.0, order,
+    rows.append(row(name, f"convergence order (N={sizes[-1]}..{sizes[0]}), {collision}", 2.0, order,
                     passed=order >= 1.8, note=note))
     return rows
 
 
+def _operators(collision: str | None, quick: bool) -> list[str]:
+    """The operators to validate: the one asked for, else BGK (quick) or BGK, regularized, recursive."""
+    if collision:
+        return collision.split(",")
+    return ["bgk"] if quick else ["bgk", "regularized", "recursive"]
+
+
 @register("tgv2d")
-def tgv2d(quick: bool = False, out=None, collision: str = "bgk", nu: float = 0.02):
-    """2-D Taylor-Green vortex on D2Q9."""
-    return tgv_case("tgv2d", 2, quick, collision, nu)
+def tgv2d(quick: bool = False, out=None, collision: str | None = None, nu: float = 0.02):
+    """2-D Taylor-Green vortex on D2Q9 (collision: comma-separated operators)."""
+    return [r for op in _operators(collision, quick) for r in tgv_case("tgv2d", 2, quick, op, nu)]
 
 
 @register("tgv3d")
-def tgv3d(quick: bool = False, out=None, collision: str = "bgk", nu: float = 0.02):
+def tgv3d(quick: bool = False, out=None, collision: str | None = None, nu: float = 0.02):
     """The planar Taylor-Green vortex on D3Q19 (x-y plane, 4 cells along z)."""
-    return tgv_case("tgv3d", 3, quick, collision, nu)
+    return [r for op in _operators(collision, quick) for r in tgv_case("tgv3d", 3, quick, op, nu)]

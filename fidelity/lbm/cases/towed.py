@@ -53,13 +53,15 @@ def cylinder_run(towed: bool, resolution: int, re: float, length: float, height:
 
 @register("towed")
 def run(quick: bool, out: Path, re: float = 20, resolution: int | None = None, travel: float | None = None,
-        u: float = 0.05, retraction: float = geometry.BREUGEM_RETRACTION) -> list[dict]:
+        u: float | None = None, retraction: float = geometry.BREUGEM_RETRACTION) -> list[dict]:
     """Towed vs fixed cylinder at the same Re and resolution; C_D averaged over the last quarter of travel.
 
-    quick: 8 cells/D, 12 D travel in a 24 D × 12 D box; full: 20 cells/D, 20 D travel in 32 D × 20 D.
+    quick: 8 cells/D, U = 0.08, 10 D travel in a 22 D × 12 D box; full: 16 cells/D, U = 0.05, 20 D travel
+    in 32 D × 20 D. The quick tolerance is the full one (3 %): the quick pair agreed to 0.1 %.
     """
-    resolution = int(resolution or (8 if quick else 20))
-    travel = float(travel or (12.0 if quick else 20.0))
+    resolution = int(resolution or (8 if quick else 16))
+    travel = float(travel or (10.0 if quick else 20.0))
+    u = float(u or (0.08 if quick else 0.05))
     length, height = (travel + 12.0, 12.0) if quick else (travel + 12.0, 20.0)
     sponge = max(4, resolution)
     cds = {}

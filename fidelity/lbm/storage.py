@@ -1,0 +1,63 @@
+"""Pooled Taichi fields for the lane-layout populations, so that solvers share compiled kernels.
+
+Taichi compiles a kernel once per set of field arguments. A solver therefore borrows its internal
+fields (populations, lane-layout force, wall velocities, moment buffers) from a pool keyed by the static
+kernel configuration; when the solver is garbage-collected the fields return to the pool, and the next
+solver of the same configuration that fits reuses them - and the kernels already compiled for them.
+Fields are allocated with at least MIN_CELLS cells of capacity, so small grids (tests, convergence
+studies run from the largest grid down) share one set.
+"""
+
+import weakref
+from dataclasses import dataclass
+
+import numpy as np
+import taichi as ti
+
+MIN_CELLS = 1 << 15
+_POOL: dict[tuple, list["Storage"]] = {}
+
+
+@dataclass
+class Storage:
+    """Fields with capacities: f (2, Q, cap) and fl (dim, cap) of L-vectors; wall (2 dim, M[, M]);
+    rho_buf / vel_buf natural buffers of shape `cap_shape` (moments before they are copied out)."""
+
+    cap: int
+    cap_m: int
+    cap_shape: tuple
+    f: object
+    fl: object
+    wall: object
+    rho_buf: object
+    vel_buf: object
+
+    def fits(self, stride: int, shape: tuple) -> bool:
+        return (self.cap >= stride and self.cap_m >= max(shape)
+                and all(c >= n for c, n in zip(self.cap_shape, shape, strict=True)))
+
+
+def acquire(owner, key: tuple, lanes: int, q: int, shape: tuple, stride: int) -> Storage:
+    """Fields for `owner` (a solver) of configuration `key`; returned to the pool when owner dies."""
+    free = _POOL.setdefault(key, [])
+    fitting = [s for s in free if s.fits(stride, shape)]
+    if fitting:
+        store = min(fitting, key=lambda s: s.cap)
+        free.remove(store)
+    else:
+        dim = len(shape)
+        scale = max(1.0, (MIN_CELLS / float(np.prod(shape))) ** (1.0 / dim))
+        cap_shape = tuple(int(np.ceil(n * scale)) for n in shape)
+        cap = max(stride, int(np.prod(cap_shape)) // lanes + stride - int(np.prod(shape)) // lanes)
+        cap_m = max(cap_shape)
+        vec = ti.types.vector
+        store = Storage(cap, cap_m, cap_shape,
+                        f=ti.Vector.field(lanes, ti.f32, shape=(2, q, cap)),
+                        fl=ti.Vector.field(lanes, ti.f32, shape=(dim, cap)),
+                        wall=ti.field(vec(dim, ti.f32), shape=(2 * dim,) + (cap_m,) * (dim - 1)),
+                        rho_buf=ti.field(ti.f32, shape=cap_shape),
+                        vel_buf=ti.Vector.field(dim, ti.f32, shape=cap_shape))
+    store.fl.fill(0.0)
+    store.wall.fill(0.0)
+    weakref.finalize(owner, free.append, store)
+    return store

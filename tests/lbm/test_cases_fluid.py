@@ -1,0 +1,19 @@
+"""The quick versions of the fluid validation cases pass (the same checks as the full runs, on smaller
+grids with tolerances scaled to their resolution)."""
+
+import pytest
+
+from fidelity.lbm import runtime
+from fidelity.lbm.cases import load_all
+
+runtime.init("cpu")
+CASES = load_all()
+
+
+@pytest.mark.parametrize("name", ["tgv2d", "tgv3d", "poiseuille", "stability"])
+def test_quick_case_passes(name, tmp_path):
+    rows = CASES[name](quick=True, out=tmp_path)
+    assert rows, f"case {name} returned no rows"
+    for r in rows:
+        assert set(r) >= {"case", "quantity", "reference", "measured", "rel_error", "passed"}
+        assert r["passed"], f"{r['quantity']}: measured {r['measured']:.6g}, reference {r['reference']:.6g}"

@@ -205,18 +205,17 @@ class ImmersedBoundary:
         return d
 
     @ti.func
-    def _locate(self, pos: ti.template(), active):
+    def _locate(self, pos: ti.template()):
         ti.loop_config(serialize=self._serial)
         for k in range(self.n):
-            if active:
-                x = ti.Vector([pos[k, a] for a in ti.static(range(self.dim))])
-                b = ti.floor(x - self.width / 2.0 + 1.0, ti.i32)
-                p = ti.Matrix.zero(ti.f32, self.dim, self.width)
-                for a in ti.static(range(self.dim)):
-                    for j in ti.static(range(self.width)):
-                        p[a, j] = self._phi(x[a] - ti.cast(b[a] + j, ti.f32))
-                self.base[k] = b
-                self.phi[k] = p
+            x = ti.Vector([pos[k, a] for a in ti.static(range(self.dim))])
+            b = ti.floor(x - self.width / 2.0 + 1.0, ti.i32)
+            p = ti.Matrix.zero(ti.f32, self.dim, self.width)
+            for a in ti.static(range(self.dim)):
+                for j in ti.static(range(self.width)):
+                    p[a, j] = self._phi(x[a] - ti.cast(b[a] + j, ti.f32))
+            self.base[k] = b
+            self.phi[k] = p
 
     @ti.func
     def _interpolate(self, with_rho: ti.template()):
@@ -236,7 +235,7 @@ class ImmersedBoundary:
 
     @ti.kernel
     def _interpolate_kernel(self, pos: _F32_2D):
-        self._locate(pos, True)
+        self._locate(pos)
         self._interpolate(True)
 
     @ti.kernel
@@ -250,7 +249,7 @@ class ImmersedBoundary:
                 for J in ti.static(ti.grouped(ti.ndrange(*self._wdims))):
                     self.solver.force[b + J] = ti.Vector.zero(ti.f32, self.dim)
         # 2. kernel weights at the new positions
-        self._locate(pos, True)
+        self._locate(pos)
         # 3. multi-direct forcing: interpolate; ΔF = 2ρ(U − u)ΔV; vel += spread ΔF/(2ρ) (Guo: u = u* + F/2ρ)
         for it in ti.static(range(self.iterations)):
             self._interpolate(it == 0)  # rho does not change during apply(): interpolate it once

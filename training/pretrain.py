@@ -137,6 +137,14 @@ def make_envs(cfg: dict, seed: int):
     return venv, eval_env
 
 
+def check_fidelity(env_options: dict) -> None:
+    """Build the fidelity once: an unavailable or misconfigured one fails before any file is written."""
+    from fidelity import make_physics
+
+    options = dict(env_options)
+    make_physics(options.pop("sim"), **options).close()
+
+
 def default_out(cfg: dict) -> Path:
     stamp = time.strftime("%Y%m%d-%H%M%S")
     return Path("runs/pretrain") / f"{stamp}_{cfg['env']['sim']}_{cfg['preset']}_s{cfg['seed']}"
@@ -190,6 +198,7 @@ def main(argv: list[str] | None = None) -> int:
             final = train(run_dir, cfg, resume=True)
         else:
             cfg = resolve_config(args)
+            check_fidelity(cfg["env"])
             run_dir = args.out or default_out(cfg)
             if run_dir.exists() and any(run_dir.iterdir()):
                 raise RunError(f"--out {run_dir} exists and is not empty; choose a new folder, "
@@ -197,7 +206,7 @@ def main(argv: list[str] | None = None) -> int:
             run_dir.mkdir(parents=True, exist_ok=True)
             write_config(run_dir, cfg)
             final = train(run_dir, cfg, resume=False)
-    except RunError as err:
+    except (RunError, NotImplementedError) as err:
         print(f"error: {err}", file=sys.stderr)
         return 2
     print(f"saved {final}")

@@ -51,10 +51,12 @@ class Overlay:
     target_origin: tuple[float, float] = (0.0, 0.0)  # m, where the arrow starts
 
 
-def wrap_angle(angle: float) -> float:
-    """Wrap an angle (rad) to (-pi, pi]."""
-    wrapped = math.remainder(angle, 2.0 * math.pi)
-    return math.pi if wrapped == -math.pi else wrapped
+def wrap_angle(angle):
+    """Wrap angles (rad) to (-pi, pi]: a float gives a float (fast path for the env), arrays elementwise."""
+    if isinstance(angle, float | int):
+        wrapped = math.remainder(angle, 2.0 * math.pi)
+        return math.pi if wrapped == -math.pi else wrapped
+    return np.pi - np.mod(np.pi - np.asarray(angle, dtype=float), 2.0 * np.pi)
 
 
 def all_finite(x: np.ndarray) -> bool:

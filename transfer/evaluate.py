@@ -22,9 +22,10 @@ import datetime
 import sys
 from pathlib import Path
 
+from fidelity.body import BODY_LENGTH
 from models.controller import ControllerError, load_controller
 from transfer.cli import UsageError, add_env_args, check_out_dir, fail, make_env
-from transfer.metrics import BODY_LENGTH_M, STEADY_WINDOW_S
+from transfer.metrics import STEADY_WINDOW_S
 from transfer.protocol import HEADING_JITTER_DEG, PAPER_DIRECTIONS, ProtocolError, parse_directions
 from transfer.results import run_protocol, summary, table_markdown, write_metrics_json
 
@@ -96,7 +97,7 @@ def main(argv: list[str] | None = None) -> int:
     protocol = {
         "sim": args.sim, "fluid_model": args.fluid_model or "env default", "directions_deg": directions,
         "trials": args.trials, "seed": args.seed, "heading_jitter_deg": HEADING_JITTER_DEG,
-        "steady_window_s": STEADY_WINDOW_S, "body_length_m": BODY_LENGTH_M,
+        "steady_window_s": STEADY_WINDOW_S, "body_length_m": BODY_LENGTH,
         "control_dt_s": env.unwrapped.physics.control_dt, "controllers": dict(zip(names, specs, strict=True)),
         "definitions": "docs/evaluation.md",
     }
@@ -110,7 +111,7 @@ def main(argv: list[str] | None = None) -> int:
     (out / "table.md").write_text(table_markdown(results, title))
     d4 = fig4_direction(directions)
     figures.timeseries(results, d4, out / "fig4_timeseries.png")
-    figures.snapshots(results, d4, out / "fig4_snapshots.png", BODY_LENGTH_M)
+    figures.snapshots(results, d4, out / "fig4_snapshots.png", BODY_LENGTH)
     figures.direction_bars(results, out / "fig5_directions.png")
     for name, s in summary(results).items():
         print(f"{name}: steady-state direction error mean {s['mean']:.1f} deg, "

@@ -14,7 +14,8 @@ matplotlib.use("Agg")
 import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 
-from transfer.metrics import BODY_LENGTH_M, direction_error_deg, displacement_bl, forward_speed_bl_s  # noqa: E402
+from fidelity.body import BODY_LENGTH  # noqa: E402
+from transfer.metrics import direction_error_deg, displacement_bl, forward_speed_bl_s  # noqa: E402
 from transfer.results import TrialResult, by_controller_direction  # noqa: E402
 
 BASELINE_COLOR = "#e0a800"
@@ -29,7 +30,7 @@ def colors(names: list[str]) -> dict[str, str]:
 
 
 def timeseries(results: list[TrialResult], direction: float, path: Path,
-               body_length: float = BODY_LENGTH_M) -> None:
+               body_length: float = BODY_LENGTH) -> None:
     """Fig. 4 bottom: direction error, forward speed and displacement vs time at `direction`, mean ± std.
 
     A dotted vertical line marks each controller's mean Stage I end (trials that switched)."""
@@ -91,7 +92,7 @@ def direction_bars(results: list[TrialResult], path: Path) -> None:
     plt.close(fig)
 
 
-def snapshots(results: list[TrialResult], direction: float, path: Path, body_length: float = BODY_LENGTH_M,
+def snapshots(results: list[TrialResult], direction: float, path: Path, body_length: float = BODY_LENGTH,
               dt: float = SNAPSHOT_DT) -> None:
     """Fig. 4 top: body midline every `dt` s of trial 0 at `direction`, one row per controller.
 

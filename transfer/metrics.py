@@ -26,9 +26,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from fidelity.body import BODY_LENGTH
+from fidelity.body import wrap_angle
 
-BODY_LENGTH_M = BODY_LENGTH  # m, the robot's length: the body-length unit (BL) of the paper's Table II
 STEADY_WINDOW_S = 0.2  # s, the "steady state" averaging window at the end of the episode
 REST_SPEED = 1e-6  # m/s, below this the velocity direction is undefined and the heading is used
 
@@ -80,11 +79,6 @@ class Trajectory:
     def target_unit(self) -> np.ndarray:
         """Unit vector p along the escape direction (world)."""
         return np.array([math.cos(self.target), math.sin(self.target)])
-
-
-def wrap_angle(a: np.ndarray | float) -> np.ndarray:
-    """Wrap angles (rad) to (−π, π]."""
-    return np.pi - np.mod(np.pi - np.asarray(a, dtype=float), 2.0 * np.pi)
 
 
 def swimming_direction(traj: Trajectory) -> np.ndarray:

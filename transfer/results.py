@@ -10,8 +10,9 @@ from pathlib import Path
 import gymnasium as gym
 import numpy as np
 
+from fidelity.body import BODY_LENGTH
 from models.controller import Controller
-from transfer.metrics import BODY_LENGTH_M, METRIC_KEYS, aggregate, trial_metrics
+from transfer.metrics import METRIC_KEYS, aggregate, trial_metrics
 from transfer.protocol import TrialSpec, trial_specs
 from transfer.rollout import Episode, run_episode
 
@@ -32,7 +33,7 @@ class TrialResult:
 
 
 def run_protocol(env: gym.Env, controller: Controller, name: str, directions: list[float], trials: int,
-                 seed: int, body_length: float = BODY_LENGTH_M) -> list[TrialResult]:
+                 seed: int, body_length: float = BODY_LENGTH) -> list[TrialResult]:
     """All trials of one controller over `directions` (deg), in direction order."""
     out = []
     for direction in directions:

@@ -9,8 +9,9 @@ import gymnasium as gym
 import numpy as np
 
 from fidelity.base import FishState
+from fidelity.body import BODY_LENGTH
 from models.controller import Controller
-from transfer.metrics import BODY_LENGTH_M, Trajectory
+from transfer.metrics import Trajectory
 from transfer.protocol import TrialSpec
 
 
@@ -52,7 +53,7 @@ def trajectory_from_states(states: list[FishState], stages: list[int], target: f
 
 def run_episode(env: gym.Env, controller: Controller, spec: TrialSpec, max_steps: int | None = None,
                 on_step: Callable[[gym.Env, list[FishState]], None] | None = None,
-                body_length: float = BODY_LENGTH_M) -> Episode:
+                body_length: float = BODY_LENGTH) -> Episode:
     """Reset `env` to `spec`, run `controller` deterministically until the episode ends (or `max_steps`).
 
     `on_step(env, states)` is called after the reset and after every step (e.g. to grab video frames).

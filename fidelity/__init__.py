@@ -24,13 +24,8 @@ def make_physics(sim: str, **options) -> FishPhysics:
 
         return MujocoFishPhysics(**options)
     if sim == "lbm":
-        try:
-            from fidelity.lbm.physics import LBMFishPhysics
-        except ImportError as err:
-            raise NotImplementedError(
-                "sim='lbm' (the two-way coupled lattice-Boltzmann fidelity) is not available yet: "
-                f"{err}; use sim='mujoco'"
-            ) from err
+        from fidelity.lbm.physics import LBMFishPhysics
+
         return LBMFishPhysics(**options)
     raise ValueError(f"unknown sim {sim!r}; choose one of {SIMS}")
 

@@ -99,7 +99,10 @@ class FishBody(FishPhysics):
             raise ValueError(f"{xml_path}: links link0..link5 must be consecutive bodies, got ids {link_ids}")
         self._root = link_ids[0]
         self._links = slice(link_ids[0], link_ids[0] + N_LINKS)
+        self.link_mass = self.model.body_mass[self._links].copy()  # kg, what the state's CoM weighs
         self._renderers: dict[tuple[int, int], mujoco.Renderer] = {}
+        mujoco.mj_forward(self.model, self.data)
+        self._build()
         self.reset()
 
     # -- hooks for the fidelities -------------------------------------------------------------------
@@ -107,6 +110,9 @@ class FishBody(FishPhysics):
         """Edit the spec before compiling (fluid model). Default: no fluid at all."""
         spec.option.density = 0.0
         spec.option.viscosity = 0.0
+
+    def _build(self) -> None:
+        """Set up what the fidelity needs once the model is compiled (called before the first reset)."""
 
     def _advance(self, n: int) -> None:
         """Advance n physics steps with the current controls."""
@@ -137,11 +143,15 @@ class FishBody(FishPhysics):
 
     def state(self) -> FishState:
         d = self.data
-        mujoco.mj_subtreeVel(self.model, d)
+        links = self._links
+        # each link's centre-of-mass velocity from cvel (angular; linear at the tree's subtree_com)
+        arm = d.xipos[links] - d.subtree_com[self._root]
+        com_vel = d.cvel[links, 3:5] + np.cross(d.cvel[links, :3], arm)[:, :2]
+        share = self.link_mass / self.link_mass.sum()
         return FishState(
             time=float(d.time),
-            com_pos=d.subtree_com[self._root, :2].copy(),
-            com_vel=d.subtree_linvel[self._root, :2].copy(),
+            com_pos=share @ d.xipos[links, :2],
+            com_vel=share @ com_vel,
             head_pos=d.xpos[self._root, :2].copy(),
             heading=wrap_angle(float(d.qpos[2])),
             yaw_rate=float(d.qvel[2]),

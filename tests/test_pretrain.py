@@ -70,9 +70,10 @@ def test_unknown_sim_lists_choices():
     assert "mujoco" in result.stderr and "lbm" in result.stderr
 
 
-def test_unavailable_fidelity_fails_before_writing(tmp_path):
-    result = run(["--sim", "lbm", "--total-steps", "10", "--out", str(tmp_path / "x")])
-    assert result.returncode == 2 and "sim='lbm'" in result.stderr
+def test_misconfigured_fidelity_fails_before_writing(tmp_path):
+    result = run(["--sim", "lbm", "--fluid-model", "ellipsoid", "--total-steps", "10",
+                  "--out", str(tmp_path / "x")])
+    assert result.returncode == 2 and "fluid_model" in result.stderr and "lbm" in result.stderr
     assert not (tmp_path / "x").exists()
 
 

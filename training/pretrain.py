@@ -142,7 +142,10 @@ def check_fidelity(env_options: dict) -> None:
     from fidelity import make_physics
 
     options = dict(env_options)
-    make_physics(options.pop("sim"), **options).close()
+    try:
+        make_physics(options.pop("sim"), **options).close()
+    except (TypeError, ValueError) as err:
+        raise RunError(f"cannot build the {env_options['sim']} fidelity: {err}") from err
 
 
 def default_out(cfg: dict) -> Path:
@@ -206,7 +209,7 @@ def main(argv: list[str] | None = None) -> int:
             run_dir.mkdir(parents=True, exist_ok=True)
             write_config(run_dir, cfg)
             final = train(run_dir, cfg, resume=False)
-    except (RunError, NotImplementedError) as err:
+    except RunError as err:
         print(f"error: {err}", file=sys.stderr)
         return 2
     print(f"saved {final}")

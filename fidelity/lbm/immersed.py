@@ -129,8 +129,9 @@ class ImmersedBoundary:
         return self._iterations
 
     # ---------------------------------------------------------------- host side
-    def set_markers(self, positions, velocities=None) -> None:
-        """New marker positions (n, dim) in cells and velocities (n, dim) in cells/step (default 0)."""
+    def set_markers(self, positions, velocities=None, weights=None) -> None:
+        """New marker positions (n, dim) in cells, velocities (n, dim) in cells/step (default 0) and,
+        for a deforming body, new weights (n,) in cells^dim (default: unchanged)."""
         pos = np.asarray(positions, dtype=np.float64)
         if pos.shape != (self.n, self.dim):
             raise ValueError(f"positions must have shape {(self.n, self.dim)}, got {pos.shape}")
@@ -145,6 +146,11 @@ class ImmersedBoundary:
             raise ValueError(f"marker kernel support spans cells {lo.tolist()}..{(hi - 1).tolist()}, outside "
                              f"the grid {self.shape}; keep markers at least {self.width / 2 + 1:g} cells "
                              "from the domain faces (the IB does not wrap across periodic faces)")
+        if weights is not None:
+            w = np.asarray(weights, dtype=np.float32).reshape(-1)
+            if w.shape != (self.n,) or not np.all(w > 0):
+                raise ValueError(f"weights must be {self.n} positive marker volumes, got shape {w.shape}")
+            self.weight.from_numpy(w)
         self.positions, self.velocities = pos, vel
         self._pos32 = np.ascontiguousarray(pos, dtype=np.float32)   # read by the kernels (zero-copy on CPU)
         self._vel32 = np.ascontiguousarray(vel, dtype=np.float32)
@@ -164,6 +170,12 @@ class ImmersedBoundary:
         self._apply_kernel(self._pos32, self._vel32, int(self._written))
         self._written = True
         self._box = self._support
+
+    def clear(self) -> None:
+        """Zero the force this IB spread at its last apply() and forget that apply (e.g. on a reset)."""
+        if self._written:
+            self._clear_kernel()
+        self._written, self._box = False, None
 
     def interpolate(self) -> tuple[np.ndarray, np.ndarray]:
         """Fluid velocity (n, dim) and density (n,) interpolated at the markers from `vel` and `rho` now."""
@@ -238,16 +250,25 @@ class ImmersedBoundary:
         self._locate(pos)
         self._interpolate(True)
 
-    @ti.kernel
-    def _apply_kernel(self, pos: _F32_2D, vel: _F32_2D, clear: ti.i32):
-        """All of apply() after the moments, in one launch (launches cost ~0.1-0.4 ms each on CPU)."""
-        # 1. zero the force this IB spread at the previous apply() (zeros only: order is irrelevant)
+    @ti.func
+    def _clear_spread(self, clear):
+        """If clear: zero the force field where this IB spread its last forces (order is irrelevant)."""
         ti.loop_config(serialize=self._serial)
         for k in range(self.n):
             if clear:
                 b = self.spread_base[k]
                 for J in ti.static(ti.grouped(ti.ndrange(*self._wdims))):
                     self.solver.force[b + J] = ti.Vector.zero(ti.f32, self.dim)
+
+    @ti.kernel
+    def _clear_kernel(self):
+        self._clear_spread(1)
+
+    @ti.kernel
+    def _apply_kernel(self, pos: _F32_2D, vel: _F32_2D, clear: ti.i32):
+        """All of apply() after the moments, in one launch (launches cost ~0.1-0.4 ms each on CPU)."""
+        # 1. zero the force this IB spread at the previous apply()
+        self._clear_spread(clear)
         # 2. kernel weights at the new positions
         self._locate(pos)
         # 3. multi-direct forcing: interpolate; ΔF = 2ρ(U − u)ΔV; vel += spread ΔF/(2ρ) (Guo: u = u* + F/2ρ)

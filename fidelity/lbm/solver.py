@@ -60,6 +60,29 @@ def _copy_moments(rho_buf: ti.template(), vel_buf: ti.template(), rho: ti.templa
         vel[I] = vel_buf[I]
 
 
+@ti.kernel
+def _shift_populations(f: ti.template(), dim: ti.template(), q: ti.template(), src: ti.i32, nb: ti.i32,
+                       n1: ti.i32, n2: ti.i32, shape: ti.types.ndarray(), offset: ti.types.ndarray(),
+                       g_ambient: ti.types.ndarray()):
+    """f[1 - src] at natural cell I <- f[src] at I + offset, or the ambient g where I + offset is outside."""
+    for I in ti.grouped(ti.ndrange(*[(0, shape[a]) for a in ti.static(range(dim))])):
+        S = I
+        inside = True
+        for a in ti.static(range(dim)):
+            S[a] = I[a] + offset[a]
+            inside = inside and 0 <= S[a] < shape[a]
+        jd = (I[0] % nb) * n1 + I[1]
+        js = (S[0] % nb) * n1 + S[1]
+        if ti.static(dim == 3):
+            jd = jd * n2 + I[2]
+            js = js * n2 + S[2]
+        for i in ti.static(range(q)):
+            v = g_ambient[i]
+            if inside:
+                v = f[src, i, js][S[0] // nb]
+            f[1 - src, i, jd][I[0] // nb] = v
+
+
 class LBMSolver:
     """Lattice-Boltzmann fluid in a box (lattice units).
 
@@ -128,6 +151,7 @@ class LBMSolver:
         fp[st.F_BODY: st.F_BODY + dim] = self.body_force or (0.0,) * dim
         self._fp.from_numpy(fp)
         self._ip_key = None
+        self._g_ambient = None  # ambient populations (shifted g), set on the first shift()
         self._gathered = None  # force box currently copied into the lane-layout force array
         self.force_box = (tuple([0] * dim), shape)
         self.steps = 0
@@ -150,6 +174,21 @@ class LBMSolver:
             self.steps += 1
             if self.check_every and self.steps % self.check_every == 0:
                 self.check()
+
+    def shift(self, offset) -> None:
+        """Move the domain by whole cells: the cell at index I takes the populations of I + offset (so
+        the fluid appears to move by -offset); cells entering the box get the ambient equilibrium.
+        A moving window that follows a body moves by +offset cells in the world."""
+        off = np.asarray(offset, dtype=np.int32).reshape(-1)
+        if off.size != self.dim:
+            raise ValueError(f"offset needs {self.dim} whole-cell components, got {offset}")
+        if not off.any():
+            return
+        if self._g_ambient is None:
+            self._g_ambient = np.asarray(self._stepper.g_ambient, dtype=np.float32)
+        _shift_populations(self._f, self.dim, self.lattice.q, self._p, self.nb, *self._sizes(),
+                           np.asarray(self.shape, np.int32), off, self._g_ambient)
+        self._p ^= 1
 
     def compute_unforced_moments(self, lo: tuple[int, ...], hi: tuple[int, ...]) -> None:
         """In the box [lo, hi) write into rho/vel the moments rho and sum c f / rho (WITHOUT the force) of

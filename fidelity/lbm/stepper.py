@@ -276,9 +276,9 @@ class Stepper:
         return comps
 
     @ti.func
-    def _collide_store(self, f: ti.template(), ip: ti.template(), fp: ti.template(), p, b, r, g, drho, j,
-                       force: ti.template()):
-        """Collide (with the force list, or [] for none), apply the sponge and store parity 1 - p."""
+    def _relax(self, ip: ti.template(), fp: ti.template(), g, drho, j, force: ti.template(), nat):
+        """Post-collision populations (force list, or [] for none; then the sponge) of the cell(s) at
+        natural coordinates nat (entries scalars or lane vectors)."""
         jf = [j[a] for a in ti.static(range(self.dim))]
         if ti.static(len(force) > 0):  # Guo: u = (sum c f + F/2) / rho
             for a in ti.static(range(self.dim)):
@@ -286,11 +286,17 @@ class Stepper:
         u = velocity(jf, drho)
         out = collide(self.lattice, self.collision, self.les, g, drho, u, force, fp[F_TAU], fp[F_SMAG])
         if ti.static(self.has_sponge):
-            nat = [self._lane_x(ip, b)] + r
             shape = [self._n(ip, a) for a in ti.static(range(self.dim))]
             sigma = bc.sponge_sigma(self.faces, shape, fp[F_SPONGE], nat)
             for i in ti.static(range(self.lattice.q)):
                 out[i] -= sigma * (out[i] - ti.static(self.g_ambient[i]))
+        return out
+
+    @ti.func
+    def _collide_store(self, f: ti.template(), ip: ti.template(), fp: ti.template(), p, b, r, g, drho, j,
+                       force: ti.template()):
+        """Collide the L cells of block b, row r, and store parity 1 - p."""
+        out = self._relax(ip, fp, g, drho, j, force, [self._lane_x(ip, b)] + r)
         idx = self._idx(ip, b, r)
         for i in ti.static(range(self.lattice.q)):
             f[1 - p, i, idx] = out[i]
@@ -312,19 +318,10 @@ class Stepper:
     @ti.func
     def _cell(self, f: ti.template(), fl: ti.template(), wall: ti.template(), rho_out: ti.template(),
               vel_out: ti.template(), ip: ti.template(), fp: ti.template(), p, mode: ti.template(), b, r):
-        """Update (or take the moments of) the L cells of block b, row r (rest coordinates)."""
-        nb = ip[I_NB]
+        """Update (or take the moments of) the L cells of block b, row r (rest coordinates), with x
+        treated as periodic: cells on non-periodic x faces are redone by _point_cell afterwards."""
         pos = [b] + r
         g = [self._pull(f, wall, ip, p, i, True, pos) for i in ti.static(range(self.lattice.q))]
-        if ti.static(self.faces[0].kind != "periodic"):
-            if b == 0:
-                for i in ti.static(range(self.lattice.q)):
-                    if ti.static(self.lattice.c[i][0] == 1):
-                        g[i][0] = self._pull(f, wall, ip, p, i, False, [0] + r)[0]
-            if b == nb - 1:
-                for i in ti.static(range(self.lattice.q)):
-                    if ti.static(self.lattice.c[i][0] == -1):
-                        g[i][self.L - 1] = self._pull(f, wall, ip, p, i, False, [nb * self.L - 1] + r)[0]
         drho, j = moments(self.lattice, g)
         if ti.static(mode == MODE_UNFORCED):
             self._write_moments(rho_out, vel_out, ip, b, r, drho, velocity(j, drho))
@@ -335,6 +332,35 @@ class Stepper:
                 self._collide_store(f, ip, fp, p, b, r, g, drho, j, self._read_force(fl, ip, fp, b, r))
             else:
                 self._collide_store(f, ip, fp, p, b, r, g, drho, j, [])
+
+    @ti.func
+    def _point_cell(self, f: ti.template(), fl: ti.template(), wall: ti.template(), rho_out: ti.template(),
+                    vel_out: ti.template(), ip: ti.template(), fp: ti.template(), p, mode: ti.template(), x,
+                    r):
+        """Update (or take the moments of) the single cell at natural x, row r, with every face's rule
+        (the cells on non-periodic x faces; scalar code, kept out of the vectorized sweep)."""
+        nb = ip[I_NB]
+        b, lane = x % nb, x // nb
+        g = [self._pull(f, wall, ip, p, i, False, [x] + r) for i in ti.static(range(self.lattice.q))]
+        drho, j = moments(self.lattice, g)
+        if ti.static(mode == MODE_UNFORCED):
+            u = velocity(j, drho)
+            uv = ti.Vector([u[a][0] for a in ti.static(range(self.dim))])
+            if ti.static(self.dim == 2):
+                rho_out[x, r[0]] = 1.0 + drho[0]
+                vel_out[x, r[0]] = uv
+            else:
+                rho_out[x, r[0], r[1]] = 1.0 + drho[0]
+                vel_out[x, r[0], r[1]] = uv
+        else:
+            idx = self._idx(ip, b, r)
+            force = [ti.Vector([fl[a, idx][lane]]) for a in ti.static(range(self.dim))]
+            if ti.static(self.has_body_force):
+                for a in ti.static(range(self.dim)):
+                    force[a] += fp[F_BODY + a]
+            out = self._relax(ip, fp, g, drho, j, force, [x] + r)
+            for i in ti.static(range(self.lattice.q)):
+                f[1 - p, i, idx][lane] = out[i][0]
 
     @ti.kernel
     def sweep(self, f: ti.template(), fl: ti.template(), wall: ti.template(), rho_out: ti.template(),
@@ -359,6 +385,18 @@ class Stepper:
             else:
                 for b, y, z in ti.ndrange(nb, (ip[I_LO + 1], ip[I_HI + 1]), (ip[I_LO + 2], ip[I_HI + 2])):
                     self._cell(f, fl, wall, rho_out, vel_out, ip, fp, p, mode, b, [y, z])
+        if ti.static(self.faces[0].kind != "periodic"):  # then redo the x-face cells (after the sweep)
+            last = nb * self.L - 1
+            if ti.static(self.dim == 2):
+                for e, y in ti.ndrange(2, (ip[I_LO + 1], ip[I_HI + 1])):
+                    x = e * last
+                    if ip[I_LO] <= x and x < ip[I_HI]:
+                        self._point_cell(f, fl, wall, rho_out, vel_out, ip, fp, p, mode, x, [y])
+            else:
+                for e, y, z in ti.ndrange(2, (ip[I_LO + 1], ip[I_HI + 1]), (ip[I_LO + 2], ip[I_HI + 2])):
+                    x = e * last
+                    if ip[I_LO] <= x and x < ip[I_HI]:
+                        self._point_cell(f, fl, wall, rho_out, vel_out, ip, fp, p, mode, x, [y, z])
 
     @ti.kernel
     def worst(self, f: ti.template(), n: ti.i32, p: ti.i32, out: ti.types.ndarray()):

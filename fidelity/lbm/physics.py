@@ -1,0 +1,380 @@
+"""High fidelity: the MuJoCo fish two-way coupled to a Taichi lattice-Boltzmann fluid.
+
+MuJoCo's fluid model is off; every physics step (0.004 s):
+1. MuJoCo's position/velocity stage (`mj_step1`) poses the links; the fluid window follows the fish's
+   centre of mass by whole cells (window.py; entering cells get still water);
+2. `FishSurface` places Lagrangian markers on the skin by linear blend skinning, with their velocities;
+3. `substeps` LBM steps (as many as the lattice Mach limit needs at `max_surface_speed`): each moves the
+   markers along their velocities, applies multi-direct-forcing immersed boundary and streams/collides;
+4. the marker forces, averaged over the substeps, become a force and torque per link (skinning weights),
+   plus the inertial feedback below, into `xfrc_applied`; `mj_step2` integrates with the PD servo.
+
+Stability of the explicit coupling (neutrally buoyant links, DESIGN.md §3). The immersed boundary force
+contains the reaction of the fluid the body accelerates: that inside the skin (mass = the link's own,
+for a neutrally buoyant fish) and the added mass outside (lateral strip theory: rho pi h^2 per length,
+h the local half-height; ~2x the link mass for the body, ~60x for the caudal fin). Fed back explicitly,
+this reaction lags one step, and a link whose fluid inertia exceeds its mass then oscillates with
+growing amplitude. The scheme: each link carries in MuJoCo an extra, invisible mass equal to its
+estimated added mass M_a (times `added_mass`), and the fed-back wrench adds (M_int + M_a) a_c and
+(I_int + I_a) alpha, with a_c, alpha the link's accelerations over the last step: M_int a_c is the
+internal-fluid correction of Suzuki & Inamuro (2011, rigid approximation) and M_a a_c cancels the
+extra mass again, so the net dynamics are unchanged up to the one-step lag. A lagged fluid inertia m_f
+against a body of mass m + M_a is stable when |M_a - m_f| < m + M_a, i.e. for any M_a above
+(m_f - m) / 2: over-estimating is safe. State readouts (centre of mass, its velocity) use the physical
+masses only.
+
+Lattice: D3Q19 in the 3-D window, or D2Q9 for the fish's horizontal section (`lattice="D2Q9"`), where
+forces per unit depth are multiplied by the local body height at each marker. Lattice units inside the
+solver; SI units and the world frame here.
+"""
+
+from __future__ import annotations
+
+import math
+import time
+import warnings
+from dataclasses import dataclass, fields, replace
+
+import mujoco
+import numpy as np
+
+from fidelity.body import N_LINKS, FishBody, ServoConfig
+from fidelity.lbm import boundary as bc
+from fidelity.lbm import runtime
+from fidelity.lbm.fish_surface import FishSurface, profile_from_model
+from fidelity.lbm.geometry import MarkerSet
+from fidelity.lbm.immersed import ImmersedBoundary
+from fidelity.lbm.render import FIELD_KINDS, field_frame, outline_from_sides
+from fidelity.lbm.solver import LBMDivergenceError, LBMSolver
+from fidelity.lbm.units import Units
+from fidelity.lbm.window import Window
+
+LATTICES = ("D3Q19", "D2Q9")
+DEFAULT_VMAX = {"vorticity": 30.0, "speed": 0.5}  # colour scales of rendered fields: 1/s, m/s
+
+
+@dataclass(frozen=True)
+class LBMConfig:
+    """Fluid, domain and coupling settings (SI units)."""
+
+    dx: float = 0.02  # m, cell size
+    lattice: str = "D3Q19"  # or "D2Q9": the horizontal section, 2-D
+    window: tuple[float, float] = (1.28, 1.04)  # m, x-y size of the moving fluid window (whole tank depth)
+    tank: tuple[float, float, float] = (3.6, 3.6, 0.5)  # m, the world: x, y, depth (free-slip floor/top)
+    nu: float = 1.0e-6  # m^2/s, kinematic viscosity (water)
+    rho: float = 1000.0  # kg/m^3, fluid density
+    collision: str = "regularized"
+    smagorinsky: float = 0.1  # LES constant (0: off)
+    sponge: float = 0.1  # m, absorbing layer inside the far-field x/y faces
+    boundary: str = "far_field"  # x/y faces: "far_field" (with sponge) or "periodic" (closed system)
+    follow: bool = True  # move the window with the fish
+    follow_threshold: int = 1  # cells of drift before the window moves
+    max_surface_speed: float = 2.0  # m/s, fastest skin speed expected (bang-bang C-start in MuJoCo: 1.9)
+    max_lattice_speed: float = 0.2  # cells/step allowed at max_surface_speed (lattice Mach 0.35)
+    ib_iterations: int = 3  # multi-direct forcing passes
+    kernel: str = "roma3"  # IB delta kernel
+    added_mass: float = 3.0  # factor on the strip-theory added mass carried by each link (stabilisation)
+    check_every: int = 25  # LBM steps between divergence checks
+    arch: str = "cpu"  # Taichi backend: "cpu", "auto", "cuda", ...
+
+    def __post_init__(self):
+        if self.lattice not in LATTICES:
+            raise ValueError(f"unknown lattice {self.lattice!r}; choose one of {LATTICES}")
+        if self.boundary not in ("far_field", "periodic"):
+            raise ValueError(f"boundary must be 'far_field' or 'periodic', got {self.boundary!r}")
+        if not (self.dx > 0 and self.max_surface_speed > 0 and 0 < self.max_lattice_speed <= 0.4):
+            raise ValueError("dx and max_surface_speed must be > 0 and max_lattice_speed in (0, 0.4]")
+        if self.added_mass < 0:
+            raise ValueError(f"added_mass factor must be >= 0, got {self.added_mass}")
+
+
+RESOLUTIONS = {
+    "cpu": {"dx": 0.02},  # the reference simulator's own setting (N = 50 cells per metre)
+    "fine": {"dx": 0.01},
+    "gpu": {"dx": 0.005, "arch": "auto"},  # for a CUDA machine
+}
+
+
+def make_config(resolution: str = "cpu", **overrides) -> LBMConfig:
+    """The preset `resolution` ("cpu", "fine", "gpu") with field overrides (e.g. lattice="D2Q9")."""
+    if resolution not in RESOLUTIONS:
+        raise ValueError(f"unknown resolution {resolution!r}; choose one of {sorted(RESOLUTIONS)}")
+    names = {f.name for f in fields(LBMConfig)}
+    unknown = sorted(set(overrides) - names)
+    if unknown:
+        raise ValueError(f"unknown LBM option(s) {unknown}; valid: {sorted(names)}")
+    return replace(LBMConfig(), **{**RESOLUTIONS[resolution], **overrides})
+
+
+@dataclass(frozen=True)
+class StripInertia:
+    """Per link (N_LINKS,): mass (kg), centroid arc length from the nose (m), yaw inertia about it
+    (kg m^2) of a mass distribution along the body."""
+
+    mass: np.ndarray
+    centroid: np.ndarray
+    inertia: np.ndarray
+
+    def __add__(self, other: StripInertia) -> StripInertia:
+        mass = self.mass + other.mass
+        c = (self.mass * self.centroid + other.mass * other.centroid) / np.maximum(mass, 1e-300)
+        inertia = (self.inertia + self.mass * (self.centroid - c) ** 2
+                   + other.inertia + other.mass * (other.centroid - c) ** 2)
+        return StripInertia(mass, c, inertia)
+
+
+def strip_inertia(profile, per_length, n: int = 4000) -> StripInertia:
+    """Integrate a mass per length `per_length(s, half_width, half_height)` (kg/m) over each link."""
+    root, tip, span_root, span_tip = profile.fin
+    s = (np.arange(n) + 0.5) * tip / n
+    w, h = profile.at(s)
+    fin = (s > profile.s[-1]) & (s <= tip)
+    w, h = np.where(fin, 0.0, w), np.where(fin, np.interp(s, [root, tip], [span_root, span_tip]), h)
+    mu = per_length(s, w, h) * (tip / n)
+    link = np.searchsorted(profile.link_starts[1:], s, side="right")
+    mass = np.bincount(link, mu, N_LINKS)
+    c = np.bincount(link, mu * s, N_LINKS) / np.maximum(mass, 1e-300)
+    inertia = np.bincount(link, mu * (s - c[link]) ** 2, N_LINKS)
+    return StripInertia(mass, c, inertia)
+
+
+class LBMFishPhysics(FishBody):
+    """The fish in the LBM fluid (see module doc). `resolution` picks a preset of `RESOLUTIONS`; any
+    `LBMConfig` field can be overridden by keyword (e.g. `lattice="D2Q9"`, `nu=1e-4`, `window=(1.0, 1.0)`)."""
+
+    def __init__(self, resolution: str = "cpu", servo: ServoConfig = ServoConfig(), control_dt: float = 0.02,
+                 physics_dt: float = 0.004, **options):
+        self.config = cfg = make_config(resolution, **options)
+        self.resolution = resolution
+        self.dim = 3 if cfg.lattice == "D3Q19" else 2
+        runtime.init(cfg.arch)
+        cells_per_step = cfg.max_surface_speed * physics_dt / cfg.dx  # at the fastest skin point
+        self.substeps = max(1, math.ceil(cells_per_step / cfg.max_lattice_speed))
+        self.units = Units(dx=cfg.dx, dt=physics_dt / self.substeps, nu=cfg.nu, rho=cfg.rho)
+        super().__init__(servo=servo, control_dt=control_dt, physics_dt=physics_dt)
+
+    # ------------------------------------------------------------------------------- model and fluid
+    def _configure(self, spec: mujoco.MjSpec) -> None:
+        """No MuJoCo fluid; each link gets an invisible added-mass geom (module doc)."""
+        super()._configure(spec)
+        plain = spec.copy().compile()
+        links = [plain.body(f"link{i}").id for i in range(N_LINKS)]
+        self._physical_mass = plain.body_mass[links].copy()
+        profile = profile_from_model(plain)
+        rho, factor = self.config.rho, self.config.added_mass
+        added = strip_inertia(profile, lambda s, w, h: factor * rho * math.pi * h * h)
+        if self.dim == 3:  # fluid inside the skin: elliptical sections
+            inside = strip_inertia(profile, lambda s, w, h: rho * math.pi * w * h)
+        else:  # the 2-D section's area, per unit depth, times the local height
+            inside = strip_inertia(profile, lambda s, w, h: rho * 4.0 * w * h)
+        self._inside, self._added = inside, added
+        for i in range(N_LINKS):
+            if added.mass[i] <= 0:
+                continue
+            geom = spec.body(f"link{i}").add_geom()
+            geom.name = f"added_mass{i}"
+            geom.type = mujoco.mjtGeom.mjGEOM_BOX
+            half = math.sqrt(3.0 * added.inertia[i] / added.mass[i])  # box of yaw inertia M (2a)^2 / 12
+            geom.size = [max(half, 1e-4), 1e-4, 1e-4]
+            geom.pos = [profile.link_starts[i] - added.centroid[i], 0.0, 0.0]
+            geom.mass = added.mass[i]
+            geom.contype = geom.conaffinity = 0
+            geom.group = 5
+            geom.rgba = [0.0, 0.0, 0.0, 0.0]
+
+    def _build(self) -> None:
+        cfg, dx = self.config, self.config.dx
+        cells = [int(round(v / dx)) for v in cfg.window]
+        cells[0] = 8 * max(1, round(cells[0] / 8))  # lanes of 8 cells along x: the fast kernel layout
+        if self.dim == 3:
+            cells.append(int(round(cfg.tank[2] / dx)))
+        self.window = Window(tuple(cells), dx, cfg.tank)
+        self.surface = FishSurface(self.model, spacing=dx, dim=self.dim)
+        sponge = int(round(cfg.sponge / dx)) if cfg.boundary == "far_field" else 0
+        side = bc.Face(cfg.boundary, sponge=sponge)
+        faces = {"x-": side, "x+": side, "y-": side, "y+": side}
+        if self.dim == 3:
+            faces.update({"z-": "free_slip", "z+": "free_slip"})
+        self.solver = LBMSolver(tuple(cells), lattice=cfg.lattice, nu=self.units.nu_lattice,
+                                collision=cfg.collision, smagorinsky=cfg.smagorinsky,
+                                boundaries=bc.Boundaries(faces=faces, ambient_u=(0.0,) * self.dim),
+                                check_every=cfg.check_every, max_velocity=0.5)
+        self._margin = sponge + 2.0  # cells a marker must keep from the x/y faces (+ kernel support)
+        u = self.units
+        self._weight_scale = 1.0 / dx ** (self.dim - 1)  # m^(dim-1) -> cells^(dim-1), x 1 cell thick
+        self._force_scale = u.rho * dx ** (self.dim + 1) / u.dt**2  # lattice -> N (2-D: N per m depth)
+        self.link_mass = self._physical_mass
+        self.timing = dict.fromkeys(("lbm", "ib", "mujoco", "python"), 0.0)
+        self.window.centre_on(self._com_xy())
+        pose = self.surface.pose(self.data)
+        markers = MarkerSet(self.window.to_lattice(pose.positions), pose.weights * self._weight_scale,
+                            np.zeros(len(pose.weights), dtype=np.int64))
+        self.ib = ImmersedBoundary(self.solver, markers, kernel=cfg.kernel, iterations=cfg.ib_iterations)
+        self._outline = FishSurface(self.model, spacing=0.5 * dx, dim=2)
+
+    # ------------------------------------------------------------------------------- FishPhysics
+    def reset(self, seed: int | None = None, heading: float = 0.0):
+        state = super().reset(seed, heading)
+        self.window.centre_on(state.com_pos)
+        self.solver.initialize(1.0)
+        self.ib.clear()
+        self.solver.force.fill(0.0)
+        self._prev_motion = None  # body motion at the last physics step (None: no step yet)
+        self._interior_motion = None  # rigid motion of the fluid inside the skin (None: at rest)
+        self.fluid_wrench = np.zeros((N_LINKS, 6))
+        self._mach_warned = False
+        self.steps = 0
+        return state
+
+    def _advance(self, n: int) -> None:
+        for _ in range(n):
+            self._physics_step()
+
+    def _physics_step(self) -> None:
+        m, d, clock = self.model, self.data, time.perf_counter
+        t0 = clock()
+        mujoco.mj_step1(m, d)
+        t1 = clock()
+        if self.config.follow:
+            self.solver.shift(self.window.follow(self._com_xy(), self.config.follow_threshold))
+        pose = self.surface.pose(d)
+        cells = self.window.to_lattice(pose.positions)
+        if self.window.margin(cells) < self._margin:
+            raise RuntimeError(
+                f"t = {d.time:.3f} s: the fish came within {self.window.margin(cells):.1f} cells of the "
+                f"fluid window's edge (needs {self._margin:g}: sponge + kernel support); the window reached "
+                f"the tank wall or is too small: enlarge `window` (now {self.config.window} m) or enable "
+                "`follow`")
+        speed = pose.velocities[:, : self.dim] * (self.units.dt / self.units.dx)
+        self._check_mach(speed)
+        weights = pose.weights * self._weight_scale
+        forces = np.zeros((len(cells), self.dim))
+        t_ib = t_lbm = 0.0
+        t2 = clock()
+        for k in range(self.substeps):
+            ta = clock()
+            self.ib.set_markers(cells + k * speed, speed, weights if k == 0 else None)
+            self.ib.apply()
+            self.solver.force_box = self.ib.box()
+            tb = clock()
+            try:
+                self.solver.step()
+            except LBMDivergenceError as err:
+                raise LBMDivergenceError(f"t = {d.time:.3f} s (physics step {self.steps}, LBM substep {k}): "
+                                         f"{err}") from err
+            tc = clock()
+            forces += self.ib.marker_forces()
+            t_ib += tb - ta + clock() - tc
+            t_lbm += tc - tb
+        t3 = clock()
+        # the fluid's force on the body, N (2-D: per unit depth times the local height)
+        forces *= -self._force_scale / self.substeps
+        if self.dim == 2:
+            forces = np.concatenate([forces * pose.depth[:, None], np.zeros((len(forces), 1))], axis=1)
+        internal, compensation = self._inertial_feedback()
+        hydro = self.surface.link_wrenches(d, pose, forces)
+        self.fluid_wrench = hydro + internal  # N, N m: the fluid's wrench on each link about its CoM
+        d.xfrc_applied[self._links] = self.fluid_wrench + compensation
+        t4 = clock()
+        mujoco.mj_step2(m, d)
+        t5 = clock()
+        self.steps += 1
+        timing = self.timing
+        timing["mujoco"] += t1 - t0 + t5 - t4
+        timing["lbm"] += t_lbm
+        timing["ib"] += t_ib
+        timing["python"] += t2 - t1 + t4 - t3 + (t3 - t2 - t_lbm - t_ib)
+
+    def _inertial_feedback(self) -> tuple[np.ndarray, np.ndarray]:
+        """Two (N_LINKS, 6) wrenches about each link's centre of mass over the last physics step: the
+        internal-fluid term (M_int a_int, I_int alpha_int), a_int the acceleration of the fluid inside the
+        skin, which starts at rest and then moves with the link; the added-mass compensation (M_a a,
+        I_a alpha) with the link's own acceleration (zero at the first step)."""
+        out = []
+        for name, strip, prev in (("inside", self._inside, self._interior_motion),
+                                  ("added", self._added, self._prev_motion)):
+            centroid, vel, omega = self._strip_motion(strip)
+            wrench = np.zeros((N_LINKS, 6))
+            out.append(wrench)
+            if name == "inside":
+                self._interior_motion = (vel, omega)
+                prev = prev or (np.zeros_like(vel), np.zeros_like(omega))
+            else:
+                self._prev_motion = (vel, omega)
+                if prev is None:
+                    continue
+            force = strip.mass[:, None] * (vel - prev[0]) / self.physics_dt
+            wrench[:, :3] = force
+            wrench[:, 3:] = np.cross(centroid - self.data.xipos[self._links], force)
+            wrench[:, 5] += strip.inertia * (omega[:, 2] - prev[1][:, 2]) / self.physics_dt
+        return out[0], out[1]
+
+    def fluid_momentum(self) -> np.ndarray:
+        """Momentum (3,) kg m/s of all the fluid in the window (3-D; for 2-D, per m of depth, (2,))."""
+        u = self.units
+        return self.solver.total_momentum() * u.rho * u.dx ** (self.dim + 1) / u.dt
+
+    def interior_momentum(self) -> np.ndarray:
+        """Momentum (3,) kg m/s of the fluid inside the skin, moving rigidly with the links (zero before
+        the first step): part of fluid_momentum() that moves with the body."""
+        if self._interior_motion is None:
+            return np.zeros(3)
+        return self._inside.mass @ self._interior_motion[0]
+
+    def _strip_motion(self, strip: StripInertia):
+        """World centroid (N_LINKS, 3) of a strip distribution on each link, its velocity and the link's
+        angular velocity (from cvel, valid after mj_step1)."""
+        d = self.data
+        local = np.stack([self.surface.profile.link_starts - strip.centroid, np.zeros(N_LINKS),
+                          np.zeros(N_LINKS)], axis=1)
+        centroid = d.xpos[self._links] + np.einsum("kij,kj->ki", d.xmat[self._links].reshape(N_LINKS, 3, 3),
+                                                   local)
+        twist = d.cvel[self._links]  # (angular, linear at subtree_com of the root), world frame
+        omega = twist[:, :3]
+        return centroid, twist[:, 3:] + np.cross(omega, centroid - d.subtree_com[self._root]), omega
+
+    # ------------------------------------------------------------------------------- fields and images
+    def field(self, kind: str) -> np.ndarray:
+        """The flow in the window's horizontal mid-plane, (nx, ny), SI: "vorticity" (z component, 1/s) or
+        "speed" (m/s). Cell (i, j) is centred at world (ox + i, oy + j) dx (see `window.extent()`)."""
+        u = self.units
+        if kind == "vorticity":
+            omega = self.solver.vorticity()
+            return (omega[:, :, self.solver.shape[2] // 2, 2] if self.dim == 3 else omega) / u.dt
+        if kind == "speed":
+            vel = self.solver.velocity()
+            vel = vel[:, :, self.solver.shape[2] // 2] if self.dim == 3 else vel
+            return np.sqrt((vel**2).sum(axis=-1)) * u.dx / u.dt
+        raise ValueError(f"unknown field {kind!r}; choose one of {FIELD_KINDS}")
+
+    def outline(self) -> np.ndarray:
+        """The fish's horizontal outline now, (K, 2) world m (nose, left side, fin, right side)."""
+        pos = self._outline.pose(self.data).positions[:, :2]
+        n = self._outline.n_along
+        return outline_from_sides(pos[:n], pos[n:2 * n], pos[2 * n:])
+
+    def render(self, width: int = 640, height: int = 480, camera: str = "top", overlay=None,
+               vmax: float | None = None) -> np.ndarray:
+        """RGB frame: a MuJoCo camera ("top", "angled") or a flow field ("vorticity", "speed") of the
+        window's mid-plane with the fish outline; `vmax` fixes the field's colour scale (1/s or m/s)."""
+        if camera not in FIELD_KINDS:
+            return super().render(width, height, camera=camera, overlay=overlay)
+        if vmax is None:
+            vmax = DEFAULT_VMAX[camera]
+        unit = "1/s" if camera == "vorticity" else "m/s"
+        return field_frame(self.field(camera), self.window.extent(), camera, outline=self.outline(),
+                           vmax=vmax, width=width, height=height,
+                           label=f"t = {self.data.time:.2f} s  {camera} (scale {vmax:g} {unit})")
+
+    def _check_mach(self, lattice_velocity: np.ndarray) -> None:
+        fastest = float(np.sqrt((lattice_velocity**2).sum(axis=1).max()))
+        if fastest > self.config.max_lattice_speed * 1.25 and not self._mach_warned:
+            self._mach_warned = True
+            warnings.warn(f"t = {self.data.time:.3f} s: a skin point moves at {fastest:.3f} cells per LBM "
+                          f"step (lattice Mach {fastest * math.sqrt(3):.2f}), above max_lattice_speed = "
+                          f"{self.config.max_lattice_speed}; raise max_surface_speed to take more substeps",
+                          RuntimeWarning, stacklevel=4)
+
+    def _com_xy(self) -> np.ndarray:
+        x = self.data.xipos[self._links, :2]
+        return self._physical_mass @ x / self._physical_mass.sum()

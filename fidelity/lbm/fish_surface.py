@@ -14,6 +14,16 @@ line, so bending cannot open gaps on the convex side nor pile markers up on the 
 there is the line's stretched or shortened length over a fixed marker count. The caudal fin is rigid on
 the last link (a midline segment in 2-D, a sheet in 3-D).
 
+Marker velocities are the skin's material velocity at the marker (the no-slip wall velocity; on a link's
+rigid part its rigid-body velocity there). While the joints move, a body marker also slides along its
+line as the line stretches, so the time derivative of its position differs from that velocity by a
+tangential term (up to 4 % of the largest marker speed in bench/fish_surface_speed.py's state, joints at
+3 rad/s); fin markers are material points.
+
+Cost: `pose` is called every physics step, so the LBS is evaluated in its linear form (per station, per
+line coefficients, two small matrix products), the arc lengths from per-station Gram matrices, and the
+equal-arc-length search for all lines in one `searchsorted`; no Python loop over links or lines.
+
 Weights: 3-D surface area per marker (m^2); 2-D outline length per marker (m), with `depth` the local
 body height 2h(s) (m) to turn per-unit-depth forces into forces. World frame, SI units.
 """
@@ -75,11 +85,11 @@ def profile_from_model(model: mujoco.MjModel) -> Profile:
                    fin=(root, tip, span[0], span[1]))
 
 
-def _skew(w: np.ndarray) -> np.ndarray:
-    """(n, 3, 3) cross-product matrices: _skew(w) @ r = w x r."""
-    out = np.zeros((len(w), 3, 3))
-    out[:, 0, 1], out[:, 0, 2], out[:, 1, 2] = -w[:, 2], w[:, 1], -w[:, 0]
-    out[:, 1, 0], out[:, 2, 0], out[:, 2, 1] = w[:, 2], -w[:, 1], w[:, 0]
+def _cross(a: np.ndarray, b: np.ndarray, out: np.ndarray) -> np.ndarray:
+    """out = a x b for arrays with the vector components on the first axis, (3, ...) (broadcasting)."""
+    np.subtract(a[1] * b[2], a[2] * b[1], out=out[0])
+    np.subtract(a[2] * b[0], a[0] * b[2], out=out[1])
+    np.subtract(a[0] * b[1], a[1] * b[0], out=out[2])
     return out
 
 
@@ -114,38 +124,64 @@ class FishSurface:
             raise ValueError(f"dim must be 2 or 3, got {dim}")
         if spacing <= 0:
             raise ValueError(f"marker spacing must be positive, got {spacing} m")
+        if int(oversample) != oversample or oversample < 1:
+            raise ValueError(f"oversample (dense points per marker spacing) must be a positive integer, "
+                             f"got {oversample}")
         self.model, self.dim, self.spacing = model, dim, spacing
         self.profile = prof = profile_from_model(model)
-        self._first_link = model.body("link0").id
+        first = model.body("link0").id
+        self._links = slice(first, first + N_LINKS)
+        self._root = model.body_rootid[first]
         body_end = prof.s[-1]
 
-        # dense material lines: (n_lines, M, 3) rest points in the straight fish's head frame
-        s_dense = np.linspace(0.0, body_end, oversample * math.ceil(body_end / spacing) + 1)
+        # dense material lines: line l at angle a_l around the section, station m at arc length s_m;
+        # rest point (-s_m, sin(a_l) w(s_m), cos(a_l) h(s_m)) in the straight fish's head frame
+        s_dense = np.linspace(0.0, body_end, int(oversample) * math.ceil(body_end / spacing) + 1)
         w, h = prof.at(s_dense)
         if dim == 2:
             angles = np.array([math.pi / 2, -math.pi / 2])  # left (+y) and right (-y) sides
         else:
             n_lines = max(4, math.ceil(_ellipse_perimeter(w, h).max() / spacing))
             angles = (np.arange(n_lines) + 0.5) * 2 * math.pi / n_lines
-        y = np.outer(np.sin(angles), w)
-        z = np.outer(np.cos(angles), h) if dim == 3 else np.zeros_like(y)
-        self._dense_rest = np.stack([np.broadcast_to(-s_dense, y.shape), y, z], axis=-1)
-        self._dense_weights = self._skinning(s_dense, blend)
-        lines = len(angles)
-        # pose-independent: each dense point relative to each link's frame origin, its skinning weight per
-        # link, and the static attributes interpolated with the markers (skinning weights, line width)
-        self._dense_local = (self._dense_rest.reshape(1, -1, 3)
-                             + (prof.link_starts[:, None] * [1.0, 0.0, 0.0])[:, None])  # (links, P, 3)
-        self._dense_skin = np.tile(self._dense_weights, (lines, 1)).T[:, :, None]  # (links, P, 1)
-        rest_len = np.linalg.norm(np.diff(self._dense_rest, axis=1), axis=-1).sum(axis=1)
+        lines, stations = len(angles), len(s_dense)
+        sin, cos = np.sin(angles), (np.cos(angles) if dim == 3 else np.zeros(lines))
+        rest = np.stack([np.broadcast_to(-s_dense, (lines, stations)), np.outer(sin, w), np.outer(cos, h)],
+                        axis=-1)
+        rest_len = np.linalg.norm(np.diff(rest, axis=1), axis=-1).sum(axis=1)
         self.n_along = math.ceil(rest_len.max() / spacing)
+        self.n_lines = lines
         self._u = (np.arange(self.n_along) + 0.5) / self.n_along  # marker arc-length fractions
-        # circumferential width of a line at each dense station (3-D area weights)
+
+        # LBS is linear in the rest point: a dense point is X = A_m + sin(a_l) B_m (+ cos(a_l) C_m in 3-D),
+        # A_m = sum_k W_mk (t_k + (c_k - s_m) R_k e_x), B_m = w_m sum_k W_mk R_k e_y,
+        # C_m = h_m sum_k W_mk R_k e_z (W: skinning weights, c_k: arc length of link k's origin);
+        # V alike with v_k and omega_k x R_k e_*. `_coef` (dim * M, 4 * N_LINKS): the factors of the four
+        # `_link_features` of every link in A_m, B_m (, C_m); `_line_coef` (L, dim): 1, sin(a_l) (, cos(a_l)).
+        skin = self._skinning(s_dense, blend)  # (M, N_LINKS)
+        zero = np.zeros_like(skin)
+        blocks = [[skin, skin * (prof.link_starts - s_dense[:, None]), zero, zero],
+                  [zero, zero, skin * w[:, None], zero],
+                  [zero, zero, zero, skin * h[:, None]]][:dim]
+        self._coef = np.concatenate([np.concatenate(b, axis=1) for b in blocks])
+        self._line_coef = np.stack([np.ones(lines), sin, cos][:dim], axis=1)  # (L, dim)
+        # |X_m+1 - X_m|^2 on line l = sum_ij c_li c_lj (S_i,m+1 - S_i,m).(S_j,m+1 - S_j,m), S = A, B (, C)
+        self._line_gram = (self._line_coef[:, :, None] * self._line_coef[:, None]).reshape(lines, dim * dim)
+        # buffers reused by every pose (never returned): link features, dense points, arc lengths (m)
+        self._features = np.empty((6, 4, N_LINKS))
+        self._dense = np.empty((lines * stations, 6))
+        self._arc = np.zeros((lines, stations))
+        self._arc_norm = np.empty((lines, stations))
+
+        # equal-arc-length search on all lines at once: line l's normalised arc length lies in [2l, 2l + 1]
+        self._line_offset = 2.0 * np.arange(lines)[:, None]
+        self._queries = (self._u[None] + self._line_offset).ravel()
+        self._line_first = np.repeat(np.arange(lines) * stations, self.n_along)  # flat index of line starts
+        # static station attributes interpolated at the markers: skinning weights, line width per marker
+        # along the line (3-D: circumferential width of a line / n_along, for area weights; 2-D:
+        # 1 / n_along) and arc length s; and their steps
         line_width = _ellipse_perimeter(w, h) / lines if dim == 3 else np.ones_like(w)
-        self._dense_static = np.concatenate(
-            [np.broadcast_to(self._dense_weights, (lines, *self._dense_weights.shape)),
-             np.broadcast_to(line_width[None, :, None], (lines, len(w), 1)),
-             np.broadcast_to(s_dense[None, :, None], (lines, len(w), 1))], axis=-1)
+        self._static = np.concatenate([skin, line_width[:, None] / self.n_along, s_dense[:, None]], axis=1)
+        self._static_step = np.diff(self._static, axis=0)
 
         # caudal fin: rigid on the last link, fixed material points
         root, tip, span_root, span_tip = prof.fin
@@ -164,16 +200,17 @@ class FishSurface:
                     fin_pts.append([-s, 0.0, zf])
                     fin_w.append(ds * 2 * half / n_z)
                     fin_depth.append(2 * half)
-        self._fin_rest = np.array(fin_pts)
+        self._fin_local = np.array(fin_pts) + [prof.link_starts[-1], 0.0, 0.0]  # in the last link's frame
+        n_body = lines * self.n_along
+        # pose-independent parts of every pose's arrays: the fin's rows
         self._fin_weight = np.array(fin_w)
-        last = N_LINKS - 1
-        self._fin_local = self._fin_rest + [prof.link_starts[last], 0.0, 0.0]
-
         self._fin_depth = np.array(fin_depth)
-        self.n_lines = lines
+        self._fin_link = np.zeros((len(fin_pts), N_LINKS))
+        self._fin_link[:, -1] = 1.0
+        self._n_body = n_body
 
     def __len__(self) -> int:
-        return self.n_lines * self.n_along + len(self._fin_rest)
+        return self._n_body + len(self._fin_local)
 
     def _skinning(self, s: np.ndarray, blend: float) -> np.ndarray:
         """(M, N_LINKS) LBS weights of the material points at arc lengths s (rows sum to 1)."""
@@ -190,51 +227,74 @@ class FishSurface:
             weights[zone, j], weights[zone, j + 1] = 1 - t, t
         return weights
 
-    def _link_motion(self, data: mujoco.MjData):
-        """Rotation (N_LINKS, 3, 3), origin (N_LINKS, 3), linear velocity (N_LINKS, 3) of the frame
-        origin and angular velocity (N_LINKS, 3) of each link, world frame."""
-        ids = slice(self._first_link, self._first_link + N_LINKS)
-        twist = np.empty(6)
-        lin, ang = np.empty((N_LINKS, 3)), np.empty((N_LINKS, 3))
-        for k in range(N_LINKS):
-            mujoco.mj_objectVelocity(self.model, data, mujoco.mjtObj.mjOBJ_BODY, ids.start + k, twist, 0)
-            ang[k], lin[k] = twist[:3], twist[3:]  # linear part: velocity of the link's centre of mass
-        lin += np.cross(ang, data.xpos[ids] - data.xipos[ids])  # -> velocity of the frame origin
-        return data.xmat[ids].reshape(N_LINKS, 3, 3), data.xpos[ids], lin, ang
+    def _link_features(self, data: mujoco.MjData) -> np.ndarray:
+        """(6, 4, N_LINKS) buffer: for link k, [:, 0, k] = (t, v) the frame origin's position (m) and velocity
+        (m/s); [:, 1 + j, k] = (R e_j, omega x R e_j) with R the link's rotation, omega its angular velocity
+        (rad/s); world frame. From `data.xpos`, `xmat` and `cvel` (MuJoCo's spatial velocity, linear part at
+        the centre of mass of the root's subtree)."""
+        links, out = self._links, self._features
+        cvel = data.cvel[links].T  # (6, N_LINKS): angular, linear velocity at subtree_com[root]
+        out[:3, 0] = data.xpos[links].T
+        out[:3, 1:] = data.xmat[links].reshape(N_LINKS, 3, 3).transpose(1, 2, 0)  # R_k[i, j] at [i, 1 + j, k]
+        lever = out[:3].copy()
+        lever[:, 0] -= data.subtree_com[self._root][:, None]
+        _cross(cvel[:3, None], lever, out=out[3:])
+        out[3:, 0] += cvel[3:]  # velocity of the frame origin
+        return out
+
+    def _dense_lines(self, data: mujoco.MjData) -> tuple[np.ndarray, np.ndarray]:
+        """Station terms A, B (, C) (dim, M, 6) and the dense material points (n_lines * M, 6), line after
+        line (a buffer): positions (m) then velocities (m/s), world frame."""
+        features = self._link_features(data).reshape(6, 4 * N_LINKS)
+        stations = (self._coef @ features.T).reshape(self.dim, -1, 6)
+        np.matmul(self._line_coef, stations.reshape(self.dim, -1), out=self._dense.reshape(self.n_lines, -1))
+        return stations, self._dense
 
     def pose(self, data: mujoco.MjData) -> SurfacePose:
-        """Markers for the state in `data` (world frame): see `SurfacePose`."""
-        rot, origin, lin, ang = self._link_motion(data)
-        shape = self._dense_rest.shape
-        r = self._dense_local @ rot.transpose(0, 2, 1)  # (links, P, 3): world offsets from each link origin
-        x = r + origin[:, None]
-        v = lin[:, None] + r @ _skew(ang).transpose(0, 2, 1)  # v_origin + omega x r
-        W = self._dense_skin
-        X, V = (W * x).sum(axis=0).reshape(shape), (W * v).sum(axis=0).reshape(shape)
-        arc = np.concatenate([np.zeros((len(X), 1)),
-                              np.cumsum(np.linalg.norm(np.diff(X, axis=1), axis=-1), axis=1)], axis=1)
-        # markers at equal arc-length fractions of each posed line: interpolate all attributes at once
-        lines = len(X)
-        attrs = np.concatenate([X, V, self._dense_static], axis=-1)  # (L, M, 3 + 3 + N_LINKS + 2)
-        target = self._u[None] * arc[:, -1:]  # (L, n)
-        hi = np.stack([np.searchsorted(arc[i], target[i]) for i in range(lines)]).clip(1, arc.shape[1] - 1)
-        rows = np.arange(lines)[:, None]
-        a0, a1 = arc[rows, hi - 1], arc[rows, hi]
-        frac = ((target - a0) / np.maximum(a1 - a0, 1e-15))[..., None]
-        at = (1 - frac) * attrs[rows, hi - 1] + frac * attrs[rows, hi]  # (L, n, C)
-        at = at.reshape(lines * self.n_along, -1)
-        pos, vel, link_w = at[:, 0:3], at[:, 3:6], at[:, 6:6 + N_LINKS]
-        weight = at[:, -2] * np.repeat(arc[:, -1], self.n_along) / self.n_along
-        depth = 2 * self.profile.at(at[:, -1])[1]
-        last = N_LINKS - 1
-        fin_x = self._fin_local @ rot[last].T + origin[last]
-        fin_v = lin[last] + np.cross(ang[last], fin_x - origin[last])
-        fin_link = np.zeros((len(fin_x), N_LINKS))
-        fin_link[:, last] = 1.0
-        return SurfacePose(positions=np.concatenate([pos, fin_x]), velocities=np.concatenate([vel, fin_v]),
-                           weights=np.concatenate([weight, self._fin_weight]),
-                           link_weights=np.concatenate([link_w, fin_link]),
-                           depth=np.concatenate([depth, self._fin_depth]))
+        """Markers for the state in `data` (world frame), in new arrays: see `SurfacePose`."""
+        n_body, n_along, arc = self._n_body, self.n_along, self._arc
+        stations, dense = self._dense_lines(data)
+        # the dense segment lengths of every line from the Gram matrices of the stations' position steps
+        step = np.diff(stations[:, :, :3], axis=1)  # (dim, M - 1, 3)
+        gram = np.einsum("imc,jmc->ijm", step, step).reshape(self.dim ** 2, -1)
+        np.cumsum(np.sqrt(self._line_gram @ gram), axis=1, out=arc[:, 1:])
+        total = arc[:, -1:]
+        if not np.isfinite(total).all():
+            raise ValueError("the links' poses in data are not finite: pose() needs a finite state after "
+                             "mj_forward")
+        # markers at equal arc-length fractions of each posed line: one search over all lines' normalised
+        # arcs; line l's run from 2l to exactly 2l + 1 and its queries lie strictly inside, so each marker
+        # lies between stations lo and lo + 1 of its own line, 0 <= lo <= M - 2
+        arc_norm = np.divide(arc, total, out=self._arc_norm)
+        arc_norm += self._line_offset
+        lo = np.searchsorted(arc_norm.ravel(), self._queries)
+        lo -= self._line_first + 1
+        first = lo + self._line_first  # index of station lo in the flat dense arrays
+        a0, a1 = np.take(arc, first), np.take(arc, first + 1)
+        frac = (((self._u[None] * total).ravel() - a0) / np.maximum(a1 - a0, 1e-15))[:, None]
+        kin = np.take(dense, first + 1, axis=0)  # linear interpolation between the stations, in place
+        kin0 = np.take(dense, first, axis=0)
+        kin -= kin0
+        kin *= frac
+        kin += kin0  # (n_body, 6)
+        static = np.take(self._static_step, lo, axis=0)
+        static *= frac
+        static += np.take(self._static, lo, axis=0)
+        features = self._features  # the fin: rigid on the last link, X = t + R p, V = v + (omega x R) p
+        fin = self._fin_local @ features[:, 1:, -1].T + features[:, 0, -1]
+
+        n = n_body + len(fin)
+        positions, velocities = np.empty((n, 3)), np.empty((n, 3))
+        positions[:n_body], velocities[:n_body] = kin[:, :3], kin[:, 3:]
+        positions[n_body:], velocities[n_body:] = fin[:, :3], fin[:, 3:]
+        weights, depth, link_weights = np.empty(n), np.empty(n), np.empty((n, N_LINKS))
+        weights[:n_body] = (static[:, -2].reshape(self.n_lines, n_along) * total).ravel()  # x line length
+        weights[n_body:] = self._fin_weight
+        depth[:n_body] = 2 * np.interp(static[:, -1], self.profile.s, self.profile.half_height)
+        depth[n_body:] = self._fin_depth
+        link_weights[:n_body], link_weights[n_body:] = static[:, :N_LINKS], self._fin_link
+        return SurfacePose(positions=positions, velocities=velocities, weights=weights,
+                           link_weights=link_weights, depth=depth)
 
     def link_wrenches(self, data: mujoco.MjData, pose: SurfacePose, forces: np.ndarray) -> np.ndarray:
         """Marker forces (N, 3) N at `pose` summed onto the links by their skinning weights.
@@ -242,7 +302,15 @@ class FishSurface:
         Returns (N_LINKS, 6): force (N) and torque about each link's centre of mass (N*m), world frame,
         the layout of MuJoCo's `xfrc_applied`. Total force and total torque are conserved exactly.
         """
-        com = data.xipos[self._first_link:self._first_link + N_LINKS]
-        shares = pose.link_weights[:, :, None] * forces[:, None, :]  # (N, links, 3)
-        torque = np.cross(pose.positions[:, None, :] - com[None], shares).sum(axis=0)
-        return np.concatenate([shares.sum(axis=0), torque], axis=1)
+        forces = np.asarray(forces, dtype=float)
+        if forces.shape != pose.positions.shape:
+            raise ValueError(f"forces must be one 3-vector per marker, shape {pose.positions.shape}; "
+                             f"got {forces.shape}")
+        com = data.xipos[self._links]
+        ref = com[0]  # moments summed about a point on the fish, then moved to each link's centre of mass
+        terms = np.empty((6, len(forces)))  # per marker: force, moment about ref
+        terms[:3] = forces.T
+        _cross((pose.positions - ref).T, terms[:3], out=terms[3:])
+        wrench = pose.link_weights.T @ terms.T  # (N_LINKS, 6) about ref
+        wrench[:, 3:] -= _cross((com - ref).T, wrench[:, :3].T, out=np.empty((3, N_LINKS))).T
+        return wrench

@@ -7,7 +7,7 @@ import numpy as np
 import pytest
 
 from fidelity.body import N_LINKS
-from fidelity.lbm.fish_surface import FishSurface, profile_from_model
+from fidelity.lbm.fish_surface import FishSurface, _ellipse_perimeter, profile_from_model
 from fidelity.mujoco_fluid import MujocoFishPhysics
 
 
@@ -123,3 +123,174 @@ def test_link_wrenches_conserve_force_and_torque(physics):
     total_torque = (wrench[:, 3:] + np.cross(com, wrench[:, :3])).sum(axis=0)
     assert np.allclose(total_torque, np.cross(pose.positions, forces).sum(axis=0))
     assert np.allclose(pose.link_weights.sum(axis=1), 1.0)
+    for k in range(N_LINKS):  # each link: its share of the forces, torque about its centre of mass
+        share = pose.link_weights[:, k, None] * forces
+        assert np.allclose(wrench[k, :3], share.sum(axis=0), rtol=0, atol=1e-12)
+        assert np.allclose(wrench[k, 3:], np.cross(pose.positions - com[k], share).sum(axis=0), rtol=0,
+                           atol=1e-12)
+
+
+# ---------------------------------------------------------------- the fast pose against the direct algorithm
+
+MOVING_QVEL = np.array([0.3, -0.2, 2.0, 3.0, -3.0, 3.0, 3.0, -3.0])  # root x, y m/s, yaw and joints rad/s
+BENT_DEG = np.array([30.0, -20.0, 40.0, 10.0, -50.0])
+
+
+def set_state(physics, qpos, qvel):
+    d = physics.data
+    d.qpos[:], d.qvel[:] = qpos, qvel
+    mujoco.mj_forward(physics.model, d)
+    return d
+
+
+def bent_qpos(heading=0.7):
+    return np.concatenate([[0.4, -0.3, heading], np.radians(BENT_DEG)])
+
+
+def dense_of(surf, d):
+    """Copies of the dense material points' positions and velocities, (n_lines, M, 3) each."""
+    dense = surf._dense_lines(d)[1].reshape(surf.n_lines, -1, 6).copy()
+    return dense[..., :3], dense[..., 3:]
+
+
+def direct_lbs(physics, surf, d):
+    """Dense points by LBS written out link by link: X = sum_k W_k (R_k p_k + t_k), V = sum_k W_k (v_k +
+    omega_k x R_k p_k), p_k the rest point in link k's frame, the link's twist from mj_objectVelocity."""
+    qpos, qvel = d.qpos.copy(), d.qvel.copy()
+    rest = dense_of(surf, set_state(physics, np.zeros(8), np.zeros(8)))[0]  # straight fish at the origin
+    set_state(physics, qpos, qvel)
+    weights = surf._skinning(-rest[0, :, 0], blend=1.0)  # (M, N_LINKS), the same for every line
+    X, V = np.zeros_like(rest), np.zeros_like(rest)
+    twist = np.zeros(6)
+    for k in range(N_LINKS):
+        b = 1 + k
+        mujoco.mj_objectVelocity(physics.model, d, mujoco.mjtObj.mjOBJ_BODY, b, twist, 0)
+        omega, v_com = twist[:3], twist[3:]
+        v_origin = v_com + np.cross(omega, d.xpos[b] - d.xipos[b])
+        r = (rest + [surf.profile.link_starts[k], 0.0, 0.0]) @ d.xmat[b].reshape(3, 3).T
+        X += weights[None, :, k, None] * (r + d.xpos[b])
+        V += weights[None, :, k, None] * (v_origin + np.cross(omega, r))
+    return X, V
+
+
+@pytest.mark.parametrize("dim", [2, 3])
+def test_dense_points_equal_direct_lbs(physics, dim):
+    assert np.allclose(posed(physics).xpos[1], 0) and np.allclose(physics.data.xmat[1], np.eye(3).ravel())
+    surf = FishSurface(physics.model, 0.01, dim=dim)
+    d = set_state(physics, bent_qpos(), MOVING_QVEL)
+    X, V = dense_of(surf, d)
+    X_ref, V_ref = direct_lbs(physics, surf, d)
+    assert np.abs(X - X_ref).max() < 1e-12  # m
+    assert np.abs(V - V_ref).max() < 1e-12  # m/s
+
+
+def resample(arc, u, values):
+    """Columns of values (M, C) at the fractions u of the line's arc length arc (M,), by np.interp."""
+    return np.stack([np.interp(u * arc[-1], arc, col) for col in values.T], axis=1)
+
+
+@pytest.mark.parametrize(("dim", "dx"), [(2, 0.005), (3, 0.02), (3, 0.01)])
+def test_markers_at_equal_arc_length_of_the_dense_lines(physics, dim, dx):
+    # reference: each posed dense line resampled on its own, np.interp at (i + 1/2) / n of its arc length
+    # of the positions, velocities, skinning weights, line width (weights) and arc length s (depth)
+    surf = FishSurface(physics.model, dx, dim=dim)
+    s = -dense_of(surf, posed(physics))[0][0, :, 0]  # stations: arc length from the nose (m)
+    skin = surf._skinning(s, blend=1.0)
+    width = _ellipse_perimeter(*surf.profile.at(s)) / surf.n_lines if dim == 3 else np.ones_like(s)
+    d = set_state(physics, bent_qpos(), MOVING_QVEL)
+    X, V = dense_of(surf, d)
+    pose = surf.pose(d)
+    u = (np.arange(surf.n_along) + 0.5) / surf.n_along
+    for line in range(surf.n_lines):
+        arc = np.concatenate([[0.0], np.cumsum(np.linalg.norm(np.diff(X[line], axis=0), axis=1))])
+        rows = slice(line * surf.n_along, (line + 1) * surf.n_along)
+        assert np.abs(pose.positions[rows] - resample(arc, u, X[line])).max() < 1e-12  # m
+        assert np.abs(pose.velocities[rows] - resample(arc, u, V[line])).max() < 1e-12  # m/s
+        assert np.abs(pose.link_weights[rows] - resample(arc, u, skin)).max() < 1e-12
+        weights = resample(arc, u, width[:, None])[:, 0] * arc[-1] / surf.n_along
+        assert np.abs(pose.weights[rows] - weights).max() < 1e-12 * weights.max()
+        depth = 2 * surf.profile.at(resample(arc, u, s[:, None])[:, 0])[1]
+        assert np.abs(pose.depth[rows] - depth).max() < 1e-12
+
+
+def central_difference(physics, surf, qpos, qvel, h=1e-6):
+    """d/dt by central differences (state moved along qvel by -h and +h s) of the marker positions, the
+    dense points' positions, the link frames' origins and rotation matrices."""
+    out = []
+    for sign in (-1, 1):
+        d = set_state(physics, qpos + sign * h * qvel, qvel)
+        out.append((surf.pose(d).positions, dense_of(surf, d)[0], d.xpos[1:1 + N_LINKS].copy(),
+                    d.xmat[1:1 + N_LINKS].reshape(-1, 3, 3).copy()))
+    return [(b - a) / (2 * h) for a, b in zip(*out, strict=True)]
+
+
+@pytest.mark.parametrize("dim", [2, 3])
+def test_velocities_of_a_moving_bending_fish(physics, dim):
+    # the coupling's no-slip velocity: the skin's material velocity at each marker, checked against finite
+    # differences of material points: dense points, markers on a link's rigid part, the fin
+    surf = FishSurface(physics.model, 0.01, dim=dim)
+    qpos = bent_qpos()
+    marker_fd, dense_fd, origin_fd, rot_fd = central_difference(physics, surf, qpos, MOVING_QVEL)
+    d = set_state(physics, qpos, MOVING_QVEL)
+    pose = surf.pose(d)
+    assert np.abs(dense_of(surf, d)[1] - dense_fd).max() < 1e-7  # m/s
+    # rigid parts: v = v_origin + omega x (x - origin), both from finite differences of the link frames
+    rot = d.xmat[1:1 + N_LINKS].reshape(-1, 3, 3)
+    spin = rot_fd @ rot.transpose(0, 2, 1)  # [omega]_x
+    omega = np.stack([spin[:, 2, 1], spin[:, 0, 2], spin[:, 1, 0]], axis=1)
+    link = pose.link_weights.argmax(axis=1)
+    rigid = pose.link_weights.max(axis=1) == 1.0
+    assert rigid.sum() > len(surf) / 3
+    expected = origin_fd[link] + np.cross(omega[link], pose.positions - d.xpos[1 + link])
+    assert np.abs(pose.velocities[rigid] - expected[rigid]).max() < 1e-6
+    n_body = surf.n_lines * surf.n_along
+    assert np.abs(pose.velocities[n_body:] - marker_fd[n_body:]).max() < 1e-7  # fin markers
+
+
+def test_body_markers_slide_only_along_their_lines(physics):
+    # equal-arc-length markers are not material points while the joints move: d(position)/dt = material
+    # velocity + sliding along the posed line, so the difference is parallel to the line's local segment
+    surf = FishSurface(physics.model, 0.01, dim=3)
+    qpos = bent_qpos()
+    marker_fd = central_difference(physics, surf, qpos, MOVING_QVEL)[0]
+    d = set_state(physics, qpos, MOVING_QVEL)
+    pose = surf.pose(d)
+    X = dense_of(surf, d)[0]
+    n_body = surf.n_lines * surf.n_along
+    body = pose.positions[:n_body].reshape(surf.n_lines, surf.n_along, 3)
+    slide = (marker_fd - pose.velocities)[:n_body].reshape(body.shape)
+    for line in range(surf.n_lines):
+        seg_len = np.linalg.norm(np.diff(X[line], axis=0), axis=1)
+        arc = np.concatenate([[0.0], np.cumsum(seg_len)])
+        target = (np.arange(surf.n_along) + 0.5) / surf.n_along * arc[-1]
+        seg = np.searchsorted(arc, target) - 1
+        inside = np.abs((target - arc[seg]) / seg_len[seg] - 0.5) < 0.499  # not crossing a dense point in 2 h
+        tangent = np.diff(X[line], axis=0)[seg] / seg_len[seg, None]
+        along = (slide[line] * tangent).sum(axis=1)
+        normal = slide[line] - along[:, None] * tangent
+        assert inside.mean() > 0.9 and np.abs(normal[inside]).max() < 1e-6  # m/s: no normal component
+    assert np.abs(slide).max() > 1e-3  # the sliding is real (cm/s here), not a rounding effect
+
+
+def test_poses_are_new_arrays(physics):
+    # pose() reuses internal buffers; what it returns must survive the next call
+    surf = FishSurface(physics.model, 0.02, dim=3)
+    first = surf.pose(set_state(physics, bent_qpos(), MOVING_QVEL))
+    kept = {k: v.copy() for k, v in vars(first).items()}
+    surf.pose(set_state(physics, bent_qpos(heading=-1.0), -MOVING_QVEL))
+    assert all(np.array_equal(kept[k], v) for k, v in vars(first).items())
+
+
+def test_bad_input_is_refused(physics):
+    with pytest.raises(ValueError, match="oversample"):
+        FishSurface(physics.model, 0.02, oversample=0)
+    with pytest.raises(ValueError, match="oversample"):
+        FishSurface(physics.model, 0.02, oversample=2.5)
+    surf = FishSurface(physics.model, 0.02, dim=3)
+    d = posed(physics)
+    with pytest.raises(ValueError, match="one 3-vector per marker"):
+        surf.link_wrenches(d, surf.pose(d), np.zeros((len(surf) - 1, 3)))
+    d.xpos[3, 0] = np.nan  # as after a diverged step
+    with pytest.raises(ValueError, match="not finite"):
+        surf.pose(d)
+    posed(physics)

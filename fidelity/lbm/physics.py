@@ -12,16 +12,18 @@ MuJoCo's fluid model is off; every physics step (0.004 s):
 Stability of the explicit coupling (neutrally buoyant links, DESIGN.md §3). The immersed boundary force
 contains the reaction of the fluid the body accelerates: that inside the skin (mass = the link's own,
 for a neutrally buoyant fish) and the added mass outside (lateral strip theory: rho pi h^2 per length,
-h the local half-height; ~2x the link mass for the body, ~60x for the caudal fin). Fed back explicitly,
+h the local half-height; ~2x the link mass for the body, ~60x for the caudal fin), made larger by the
+diffuse interface, which drags the fluid about one cell beyond the skin along. Fed back explicitly,
 this reaction lags one step, and a link whose fluid inertia exceeds its mass then oscillates with
-growing amplitude. The scheme: each link carries in MuJoCo an extra, invisible mass equal to its
-estimated added mass M_a (times `added_mass`), and the fed-back wrench adds (M_int + M_a) a_c and
-(I_int + I_a) alpha, with a_c, alpha the link's accelerations over the last step: M_int a_c is the
-internal-fluid correction of Suzuki & Inamuro (2011, rigid approximation) and M_a a_c cancels the
-extra mass again, so the net dynamics are unchanged up to the one-step lag. A lagged fluid inertia m_f
-against a body of mass m + M_a is stable when |M_a - m_f| < m + M_a, i.e. for any M_a above
-(m_f - m) / 2: over-estimating is safe. State readouts (centre of mass, its velocity) use the physical
-masses only.
+growing amplitude. The scheme: each link carries in MuJoCo an extra, invisible mass M_a =
+`added_mass` x rho pi (h + dx)^2 per length, and the fed-back wrench adds (M_int + M_a) a_c and
+(I_int + I_a) alpha, with a_c, alpha the link's accelerations over the last step (the interior fluid
+starts at rest): M_int a_c is the internal-fluid correction of Suzuki & Inamuro (2011, rigid
+approximation) and M_a a_c cancels the extra mass again, so the net dynamics are unchanged up to the
+one-step lag. A lagged fluid inertia m_f against a body of mass m + M_a is stable when
+|M_a - m_f| < m + M_a, i.e. for any M_a above (m_f - m) / 2: over-estimating is safe (it only slows
+the response to forces by about M_a / (m + m_f) physics steps). State readouts (centre of mass, its
+velocity) use the physical masses only.
 
 Lattice: D3Q19 in the 3-D window, or D2Q9 for the fish's horizontal section (`lattice="D2Q9"`), where
 forces per unit depth are multiplied by the local body height at each marker. Lattice units inside the
@@ -73,7 +75,7 @@ class LBMConfig:
     max_lattice_speed: float = 0.2  # cells/step allowed at max_surface_speed (lattice Mach 0.35)
     ib_iterations: int = 3  # multi-direct forcing passes
     kernel: str = "roma3"  # IB delta kernel
-    added_mass: float = 3.0  # factor on the strip-theory added mass carried by each link (stabilisation)
+    added_mass: float = 2.0  # factor on the added mass rho pi (h + dx)^2 per length carried by each link
     check_every: int = 25  # LBM steps between divergence checks
     arch: str = "cpu"  # Taichi backend: "cpu", "auto", "cuda", ...
 
@@ -162,7 +164,8 @@ class LBMFishPhysics(FishBody):
         self._physical_mass = plain.body_mass[links].copy()
         profile = profile_from_model(plain)
         rho, factor = self.config.rho, self.config.added_mass
-        added = strip_inertia(profile, lambda s, w, h: factor * rho * math.pi * h * h)
+        dx = self.config.dx  # the diffuse interface drags fluid about one cell beyond the skin
+        added = strip_inertia(profile, lambda s, w, h: factor * rho * math.pi * (h + dx) ** 2)
         if self.dim == 3:  # fluid inside the skin: elliptical sections
             inside = strip_inertia(profile, lambda s, w, h: rho * math.pi * w * h)
         else:  # the 2-D section's area, per unit depth, times the local height
@@ -185,7 +188,7 @@ class LBMFishPhysics(FishBody):
     def _build(self) -> None:
         cfg, dx = self.config, self.config.dx
         cells = [int(round(v / dx)) for v in cfg.window]
-        cells[0] = 8 * max(1, round(cells[0] / 8))  # lanes of 8 cells along x: the fast kernel layout
+        cells[0] = 8 * math.ceil(cells[0] / 8)  # whole lanes of 8 cells along x: the fast kernel layout
         if self.dim == 3:
             cells.append(int(round(cfg.tank[2] / dx)))
         self.window = Window(tuple(cells), dx, cfg.tank)

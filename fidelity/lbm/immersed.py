@@ -116,6 +116,7 @@ class ImmersedBoundary:
         self.u_m = ti.Vector.field(dim, ti.f32, n)           # interpolated fluid velocity
         self.rho_m = ti.field(ti.f32, n)                     # interpolated density
         self.f_m = ti.Vector.field(dim, ti.f32, n)           # force each marker puts into the fluid
+        self.f_sum = ti.Vector.field(dim, ti.f32, n)         # ... summed over applies since take_force_sum()
         self.weight.from_numpy(markers.weights.astype(np.float32))
         self.body_ids = markers.body_ids.copy()
         self._f_host = np.zeros((n, dim), np.float32)
@@ -190,6 +191,12 @@ class ImmersedBoundary:
     def marker_forces(self) -> np.ndarray:
         """(n, dim) force each marker put into the fluid at the last apply() (lattice force units)."""
         self._export(self._f_host)
+        return self._f_host.astype(np.float64)
+
+    def take_force_sum(self) -> np.ndarray:
+        """(n, dim) marker forces summed over the applies since the last call (lattice force units), then
+        reset to zero: one readout for several LBM substeps."""
+        self._export_sum(self._f_host)
         return self._f_host.astype(np.float64)
 
     def body_wrench(self, points=None) -> tuple[np.ndarray, np.ndarray]:
@@ -290,6 +297,7 @@ class ImmersedBoundary:
         for k in range(self.n):
             b, p, f = self.base[k], self.phi[k], self.f_m[k]
             self.spread_base[k] = b
+            self.f_sum[k] += f
             for J in ti.static(ti.grouped(ti.ndrange(*self._wdims))):
                 self.solver.force[b + J] += self._delta(p, J) * f
 
@@ -298,6 +306,13 @@ class ImmersedBoundary:
         for k in range(self.n):
             for a in ti.static(range(self.dim)):
                 out[k, a] = self.f_m[k][a]
+
+    @ti.kernel
+    def _export_sum(self, out: _F32_2D):
+        for k in range(self.n):
+            for a in ti.static(range(self.dim)):
+                out[k, a] = self.f_sum[k][a]
+            self.f_sum[k] = ti.Vector.zero(ti.f32, self.dim)
 
 
 def _cross(a: np.ndarray, b: np.ndarray) -> np.ndarray:

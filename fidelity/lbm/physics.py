@@ -221,6 +221,7 @@ class LBMFishPhysics(FishBody):
         self.window.centre_on(state.com_pos)
         self.solver.initialize(1.0)
         self.ib.clear()
+        self.ib.take_force_sum()
         self.solver.force.fill(0.0)
         self._prev_motion = None  # body motion at the last physics step (None: no step yet)
         self._interior_motion = None  # rigid motion of the fluid inside the skin (None: at rest)
@@ -251,7 +252,6 @@ class LBMFishPhysics(FishBody):
         speed = pose.velocities[:, : self.dim] * (self.units.dt / self.units.dx)
         self._check_mach(speed)
         weights = pose.weights * self._weight_scale
-        forces = np.zeros((len(cells), self.dim))
         t_ib = t_lbm = 0.0
         t2 = clock()
         for k in range(self.substeps):
@@ -265,10 +265,11 @@ class LBMFishPhysics(FishBody):
             except LBMDivergenceError as err:
                 raise LBMDivergenceError(f"t = {d.time:.3f} s (physics step {self.steps}, LBM substep {k}): "
                                          f"{err}") from err
-            tc = clock()
-            forces += self.ib.marker_forces()
-            t_ib += tb - ta + clock() - tc
-            t_lbm += tc - tb
+            t_ib += tb - ta
+            t_lbm += clock() - tb
+        t3 = clock()
+        forces = self.ib.take_force_sum()
+        t_ib += clock() - t3
         t3 = clock()
         # the fluid's force on the body, N (2-D: per unit depth times the local height)
         forces *= -self._force_scale / self.substeps

@@ -52,15 +52,6 @@ def _gather_force(force: ti.template(), fl: ti.template(), nb: ti.i32, n1: ti.i3
 
 
 @ti.kernel
-def _copy_moments(rho_buf: ti.template(), vel_buf: ti.template(), rho: ti.template(), vel: ti.template(),
-                  lo: ti.types.ndarray(), hi: ti.types.ndarray()):
-    """rho/vel fields <- the moment buffers inside [lo, hi)."""
-    for I in ti.grouped(ti.ndrange(*[(lo[a], hi[a]) for a in ti.static(range(vel.n))])):
-        rho[I] = rho_buf[I]
-        vel[I] = vel_buf[I]
-
-
-@ti.kernel
 def _shift_populations(f: ti.template(), dim: ti.template(), q: ti.template(), src: ti.i32, nb: ti.i32,
                        n1: ti.i32, n2: ti.i32, shape: ti.types.ndarray(), offset: ti.types.ndarray(),
                        g_ambient: ti.types.ndarray()):
@@ -133,14 +124,13 @@ class LBMSolver:
                                        self.boundaries.ambient_rho, tuple(self.boundaries.ambient_u),
                                        self.body_force is not None, runtime.is_cpu())
 
-        self.rho = ti.field(ti.f32, shape=shape)
-        self.vel = ti.Vector.field(dim, ti.f32, shape=shape)
         self.force = ti.Vector.field(dim, ti.f32, shape=shape)
         store = storage.acquire(self, self._stepper.key, self.L, lat.q, shape, self.stride)
         self._f, self._fl, self._wall = store.f, store.fl, store.wall  # populations, force used, walls
-        self._rho_buf, self._vel_buf = store.rho_buf, store.vel_buf
+        self.rho, self.vel = store.rho_buf, store.vel_buf  # pooled: at least `shape`, cells beyond unused
         self._stat = ti.ndarray(ti.f32, shape=(1,))
-        self._ip = ti.ndarray(ti.i32, shape=(st.N_IPARAMS,))
+        # integer parameters of the sweep: one array for steps, one for moment boxes (uploaded on change)
+        self._ip = {mode: ti.ndarray(ti.i32, shape=(st.N_IPARAMS,)) for mode in (st.MODE_STEP, st.MODE_UNFORCED)}
         self._fp = ti.ndarray(ti.f32, shape=(st.N_FPARAMS,))
         self._ip_host = np.zeros(st.N_IPARAMS, np.int32)
         self._ip_host[: 1 + len(self.rest)] = (self.nb,) + self.rest
@@ -150,7 +140,7 @@ class LBMSolver:
                                                   self.boundaries.sponge_strength)
         fp[st.F_BODY: st.F_BODY + dim] = self.body_force or (0.0,) * dim
         self._fp.from_numpy(fp)
-        self._ip_key = None
+        self._ip_key = dict.fromkeys(self._ip)
         self._g_ambient = None  # ambient populations (shifted g), set on the first shift()
         self._gathered = None  # force box currently copied into the lane-layout force array
         self.force_box = (tuple([0] * dim), shape)
@@ -167,7 +157,7 @@ class LBMSolver:
         `check_every` steps (raises LBMDivergenceError)."""
         full = self._box(None)
         fbox = self._gather()
-        self._set_params(full, fbox)
+        self._set_params(st.MODE_STEP, full, fbox)
         for _ in range(int(n)):
             self._run(st.MODE_STEP)
             self._p ^= 1
@@ -195,9 +185,8 @@ class LBMSolver:
         the populations the next step() will collide."""
         box = self._box((lo, hi))
         if np.all(box[1] > box[0]):
-            self._set_params(box, (box[0], box[0]))
+            self._set_params(st.MODE_UNFORCED, box, (box[0], box[0]))
             self._run(st.MODE_UNFORCED)
-            _copy_moments(self._rho_buf, self._vel_buf, self.rho, self.vel, *box)
 
     def initialize(self, rho: np.ndarray | float = 1.0, vel: np.ndarray | None = None) -> None:
         """Set every cell to the equilibrium of density rho (scalar or array of `shape`) and velocity vel
@@ -341,15 +330,15 @@ class LBMSolver:
     def _sizes(self) -> tuple[int, int]:
         return self.rest[0], self.rest[1] if self.dim == 3 else 1
 
-    def _set_params(self, box, fbox) -> None:
+    def _set_params(self, mode: int, box, fbox) -> None:
         ip = self._ip_host
         for start, corner in zip((st.I_LO, st.I_HI, st.I_FLO, st.I_FHI), (*box, *fbox), strict=True):
             ip[start: start + self.dim] = corner
         key = ip.tobytes()
-        if key != self._ip_key:
-            self._ip.from_numpy(ip)
-            self._ip_key = key
+        if key != self._ip_key[mode]:
+            self._ip[mode].from_numpy(ip)
+            self._ip_key[mode] = key
 
     def _run(self, mode: int) -> None:
-        self._stepper.sweep(self._f, self._fl, self._wall, self._rho_buf, self._vel_buf, self._ip, self._fp,
+        self._stepper.sweep(self._f, self._fl, self._wall, self.rho, self.vel, self._ip[mode], self._fp,
                             self._p, mode)

@@ -317,11 +317,23 @@ class Stepper:
 
     @ti.func
     def _cell(self, f: ti.template(), fl: ti.template(), wall: ti.template(), rho_out: ti.template(),
-              vel_out: ti.template(), ip: ti.template(), fp: ti.template(), p, mode: ti.template(), b, r):
-        """Update (or take the moments of) the L cells of block b, row r (rest coordinates), with x
-        treated as periodic: cells on non-periodic x faces are redone by _point_cell afterwards."""
+              vel_out: ti.template(), ip: ti.template(), fp: ti.template(), p, mode: ti.template(), b, r,
+              xfaces: ti.template()):
+        """Update (or take the moments of) the L cells of block b, row r (rest coordinates). With xfaces,
+        the first lane of block 0 and the last of block nb - 1 take the x faces' rules, cell by cell;
+        without, x is treated as periodic (blocks that touch no x face)."""
+        nb = ip[I_NB]
         pos = [b] + r
         g = [self._pull(f, wall, ip, p, i, True, pos) for i in ti.static(range(self.lattice.q))]
+        if ti.static(xfaces):
+            if b == 0:
+                for i in ti.static(range(self.lattice.q)):
+                    if ti.static(self.lattice.c[i][0] == 1):
+                        g[i][0] = self._pull(f, wall, ip, p, i, False, [0] + r)[0]
+            if b == nb - 1:
+                for i in ti.static(range(self.lattice.q)):
+                    if ti.static(self.lattice.c[i][0] == -1):
+                        g[i][self.L - 1] = self._pull(f, wall, ip, p, i, False, [nb * self.L - 1] + r)[0]
         drho, j = moments(self.lattice, g)
         if ti.static(mode == MODE_UNFORCED):
             self._write_moments(rho_out, vel_out, ip, b, r, drho, velocity(j, drho))
@@ -334,69 +346,48 @@ class Stepper:
                 self._collide_store(f, ip, fp, p, b, r, g, drho, j, [])
 
     @ti.func
-    def _point_cell(self, f: ti.template(), fl: ti.template(), wall: ti.template(), rho_out: ti.template(),
-                    vel_out: ti.template(), ip: ti.template(), fp: ti.template(), p, mode: ti.template(), x,
-                    r):
-        """Update (or take the moments of) the single cell at natural x, row r, with every face's rule
-        (the cells on non-periodic x faces; scalar code, kept out of the vectorized sweep)."""
-        nb = ip[I_NB]
-        b, lane = x % nb, x // nb
-        g = [self._pull(f, wall, ip, p, i, False, [x] + r) for i in ti.static(range(self.lattice.q))]
-        drho, j = moments(self.lattice, g)
-        if ti.static(mode == MODE_UNFORCED):
-            u = velocity(j, drho)
-            uv = ti.Vector([u[a][0] for a in ti.static(range(self.dim))])
-            if ti.static(self.dim == 2):
-                rho_out[x, r[0]] = 1.0 + drho[0]
-                vel_out[x, r[0]] = uv
+    def _rows(self, f: ti.template(), fl: ti.template(), wall: ti.template(), rho_out: ti.template(),
+              vel_out: ti.template(), ip: ti.template(), fp: ti.template(), p, mode: ti.template(), b0,
+              nblocks, stride, xfaces: ti.template()):
+        """_cell over blocks b0 + e * stride (e < nblocks) and the rows of the sweep box: parallel over
+        (block, y), serial over z on the CPU (serial everywhere in 2-D on the CPU), parallel on the GPU."""
+        if ti.static(self.dim == 2):
+            if ti.static(self.serial):
+                for e in range(nblocks):
+                    for y in range(ip[I_LO + 1], ip[I_HI + 1]):
+                        self._cell(f, fl, wall, rho_out, vel_out, ip, fp, p, mode, b0 + e * stride, [y],
+                                   xfaces)
             else:
-                rho_out[x, r[0], r[1]] = 1.0 + drho[0]
-                vel_out[x, r[0], r[1]] = uv
+                for e, y in ti.ndrange(nblocks, (ip[I_LO + 1], ip[I_HI + 1])):
+                    self._cell(f, fl, wall, rho_out, vel_out, ip, fp, p, mode, b0 + e * stride, [y],
+                               xfaces)
         else:
-            idx = self._idx(ip, b, r)
-            force = [ti.Vector([fl[a, idx][lane]]) for a in ti.static(range(self.dim))]
-            if ti.static(self.has_body_force):
-                for a in ti.static(range(self.dim)):
-                    force[a] += fp[F_BODY + a]
-            out = self._relax(ip, fp, g, drho, j, force, [x] + r)
-            for i in ti.static(range(self.lattice.q)):
-                f[1 - p, i, idx][lane] = out[i][0]
+            if ti.static(self.serial):
+                for e, y in ti.ndrange(nblocks, (ip[I_LO + 1], ip[I_HI + 1])):
+                    for z in range(ip[I_LO + 2], ip[I_HI + 2]):
+                        self._cell(f, fl, wall, rho_out, vel_out, ip, fp, p, mode, b0 + e * stride, [y, z],
+                                   xfaces)
+            else:
+                rows = (ip[I_LO + 1], ip[I_HI + 1])
+                for e, y, z in ti.ndrange(nblocks, rows, (ip[I_LO + 2], ip[I_HI + 2])):
+                    self._cell(f, fl, wall, rho_out, vel_out, ip, fp, p, mode, b0 + e * stride, [y, z],
+                               xfaces)
 
     @ti.kernel
     def sweep(self, f: ti.template(), fl: ti.template(), wall: ti.template(), rho_out: ti.template(),
               vel_out: ti.template(), ip: ti.types.ndarray(), fp: ti.types.ndarray(), p: ti.i32,
               mode: ti.template()):
         """One pass over the sweep box of ip: a step (mode 0, parity p -> 1 - p) or the moments of the
-        streamed populations without the force (mode 1), written to rho_out/vel_out (natural fields)."""
+        streamed populations without the force (mode 1), written to rho_out/vel_out (natural fields).
+        With non-periodic x faces, the blocks touching them (0 and nb - 1) run in a second loop, so that
+        the bulk loop carries no x-face branch (which would keep LLVM from vectorizing it well)."""
         nb = ip[I_NB]
-        if ti.static(self.dim == 2):
-            if ti.static(self.serial):
-                for b in range(nb):
-                    for y in range(ip[I_LO + 1], ip[I_HI + 1]):
-                        self._cell(f, fl, wall, rho_out, vel_out, ip, fp, p, mode, b, [y])
-            else:
-                for b, y in ti.ndrange(nb, (ip[I_LO + 1], ip[I_HI + 1])):
-                    self._cell(f, fl, wall, rho_out, vel_out, ip, fp, p, mode, b, [y])
+        if ti.static(self.faces[0].kind == "periodic"):
+            self._rows(f, fl, wall, rho_out, vel_out, ip, fp, p, mode, 0, nb, 1, False)
         else:
-            if ti.static(self.serial):
-                for b, y in ti.ndrange(nb, (ip[I_LO + 1], ip[I_HI + 1])):
-                    for z in range(ip[I_LO + 2], ip[I_HI + 2]):
-                        self._cell(f, fl, wall, rho_out, vel_out, ip, fp, p, mode, b, [y, z])
-            else:
-                for b, y, z in ti.ndrange(nb, (ip[I_LO + 1], ip[I_HI + 1]), (ip[I_LO + 2], ip[I_HI + 2])):
-                    self._cell(f, fl, wall, rho_out, vel_out, ip, fp, p, mode, b, [y, z])
-        if ti.static(self.faces[0].kind != "periodic"):  # then redo the x-face cells (after the sweep)
-            last = nb * self.L - 1
-            if ti.static(self.dim == 2):
-                for e, y in ti.ndrange(2, (ip[I_LO + 1], ip[I_HI + 1])):
-                    x = e * last
-                    if ip[I_LO] <= x and x < ip[I_HI]:
-                        self._point_cell(f, fl, wall, rho_out, vel_out, ip, fp, p, mode, x, [y])
-            else:
-                for e, y, z in ti.ndrange(2, (ip[I_LO + 1], ip[I_HI + 1]), (ip[I_LO + 2], ip[I_HI + 2])):
-                    x = e * last
-                    if ip[I_LO] <= x and x < ip[I_HI]:
-                        self._point_cell(f, fl, wall, rho_out, vel_out, ip, fp, p, mode, x, [y, z])
+            self._rows(f, fl, wall, rho_out, vel_out, ip, fp, p, mode, 1, ti.max(nb - 2, 0), 1, False)
+            self._rows(f, fl, wall, rho_out, vel_out, ip, fp, p, mode, 0, ti.min(nb, 2), ti.max(nb - 1, 1),
+                       True)
 
     @ti.kernel
     def worst(self, f: ti.template(), n: ti.i32, p: ti.i32, out: ti.types.ndarray()):

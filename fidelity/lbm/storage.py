@@ -21,7 +21,7 @@ _POOL: dict[tuple, list["Storage"]] = {}
 @dataclass
 class Storage:
     """Fields with capacities: f (2, Q, cap) and fl (dim, cap) of L-vectors; wall (2 dim, M[, M]);
-    rho_buf / vel_buf natural buffers of shape `cap_shape` (moments before they are copied out)."""
+    rho_buf / vel_buf natural fields of shape `cap_shape`: the solver's rho / vel moment fields."""
 
     cap: int
     cap_m: int

@@ -24,7 +24,7 @@ from pathlib import Path
 
 from fidelity.body import BODY_LENGTH
 from models.controller import ControllerError, load_controller
-from transfer.cli import UsageError, add_env_args, check_out_dir, fail, make_env
+from transfer.cli import UsageError, add_env_args, check_out_dir, env_options, fail, make_env
 from transfer.metrics import STEADY_WINDOW_S
 from transfer.protocol import HEADING_JITTER_DEG, PAPER_DIRECTIONS, ProtocolError, parse_directions
 from transfer.results import run_protocol, summary, table_markdown, write_metrics_json
@@ -84,7 +84,7 @@ def main(argv: list[str] | None = None) -> int:
         out = args.out or Path("runs/eval") / stamp
         check_out_dir(out, args.overwrite)
         specs = args.controller or ["baseline"]
-        env = make_env(args.sim, args.fluid_model)
+        env = make_env(args.sim, env_options(args))
         controllers = [load_controller(spec, env) for spec in specs]
     except (UsageError, ProtocolError, ControllerError) as exc:
         return fail(exc)
@@ -95,7 +95,8 @@ def main(argv: list[str] | None = None) -> int:
         results += run_protocol(env, controller, name, directions, args.trials, args.seed)
         print(f"{name}: {len(directions)} directions x {args.trials} trials done", flush=True)
     protocol = {
-        "sim": args.sim, "fluid_model": args.fluid_model or "env default", "directions_deg": directions,
+        "sim": args.sim, "fidelity_options": env_options(args) or "env defaults",
+        "directions_deg": directions,
         "trials": args.trials, "seed": args.seed, "heading_jitter_deg": HEADING_JITTER_DEG,
         "steady_window_s": STEADY_WINDOW_S, "body_length_m": BODY_LENGTH,
         "control_dt_s": env.unwrapped.physics.control_dt, "controllers": dict(zip(names, specs, strict=True)),

@@ -130,7 +130,8 @@ class LBMSolver:
         self.rho, self.vel = store.rho_buf, store.vel_buf  # pooled: at least `shape`, cells beyond unused
         self._stat = ti.ndarray(ti.f32, shape=(1,))
         # integer parameters of the sweep: one array for steps, one for moment boxes (uploaded on change)
-        self._ip = {mode: ti.ndarray(ti.i32, shape=(st.N_IPARAMS,)) for mode in (st.MODE_STEP, st.MODE_UNFORCED)}
+        self._ip = {mode: ti.ndarray(ti.i32, shape=(st.N_IPARAMS,))
+                    for mode in (st.MODE_STEP, st.MODE_UNFORCED)}
         self._fp = ti.ndarray(ti.f32, shape=(st.N_FPARAMS,))
         self._ip_host = np.zeros(st.N_IPARAMS, np.int32)
         self._ip_host[: 1 + len(self.rest)] = (self.nb,) + self.rest

@@ -349,29 +349,21 @@ class Stepper:
     def _rows(self, f: ti.template(), fl: ti.template(), wall: ti.template(), rho_out: ti.template(),
               vel_out: ti.template(), ip: ti.template(), fp: ti.template(), p, mode: ti.template(), b0,
               nblocks, stride, xfaces: ti.template()):
-        """_cell over blocks b0 + e * stride (e < nblocks) and the rows of the sweep box: parallel over
-        (block, y), serial over z on the CPU (serial everywhere in 2-D on the CPU), parallel on the GPU."""
-        if ti.static(self.dim == 2):
-            if ti.static(self.serial):
-                for e in range(nblocks):
-                    for y in range(ip[I_LO + 1], ip[I_HI + 1]):
-                        self._cell(f, fl, wall, rho_out, vel_out, ip, fp, p, mode, b0 + e * stride, [y],
-                                   xfaces)
+        """_cell over blocks b0 + e * stride (e < nblocks) and the rows of the sweep box, as one flat
+        parallel loop over (block, y[, z]): Taichi's CPU runtime hands out tasks of >= 512 iterations,
+        so a loop over blocks or rows only would run on one thread for small grids."""
+        ny = ip[I_HI + 1] - ip[I_LO + 1]
+        nz = 1
+        if ti.static(self.dim == 3):
+            nz = ip[I_HI + 2] - ip[I_LO + 2]
+        for t in range(nblocks * ny * nz):
+            e = t // (ny * nz)
+            y = ip[I_LO + 1] + (t // nz) % ny
+            if ti.static(self.dim == 2):
+                self._cell(f, fl, wall, rho_out, vel_out, ip, fp, p, mode, b0 + e * stride, [y], xfaces)
             else:
-                for e, y in ti.ndrange(nblocks, (ip[I_LO + 1], ip[I_HI + 1])):
-                    self._cell(f, fl, wall, rho_out, vel_out, ip, fp, p, mode, b0 + e * stride, [y],
-                               xfaces)
-        else:
-            if ti.static(self.serial):
-                for e, y in ti.ndrange(nblocks, (ip[I_LO + 1], ip[I_HI + 1])):
-                    for z in range(ip[I_LO + 2], ip[I_HI + 2]):
-                        self._cell(f, fl, wall, rho_out, vel_out, ip, fp, p, mode, b0 + e * stride, [y, z],
-                                   xfaces)
-            else:
-                rows = (ip[I_LO + 1], ip[I_HI + 1])
-                for e, y, z in ti.ndrange(nblocks, rows, (ip[I_LO + 2], ip[I_HI + 2])):
-                    self._cell(f, fl, wall, rho_out, vel_out, ip, fp, p, mode, b0 + e * stride, [y, z],
-                               xfaces)
+                z = ip[I_LO + 2] + t % nz
+                self._cell(f, fl, wall, rho_out, vel_out, ip, fp, p, mode, b0 + e * stride, [y, z], xfaces)
 
     @ti.kernel
     def sweep(self, f: ti.template(), fl: ti.template(), wall: ti.template(), rho_out: ti.template(),

@@ -91,7 +91,7 @@ class FishBody(FishPhysics):
         self._configure(spec)
         self.model = spec.compile()
         self.data = mujoco.MjData(self.model)
-        self.physics_dt = float(self.model.opt.timestep)
+        self.physics_dt = float(physics_dt)  # a subclass may integrate MuJoCo in finer steps
         self.control_dt = control_dt
         self.n_substeps = substep_count(control_dt, self.physics_dt)
         link_ids = [self.model.body(f"link{i}").id for i in range(N_LINKS)]
@@ -99,7 +99,9 @@ class FishBody(FishPhysics):
             raise ValueError(f"{xml_path}: links link0..link5 must be consecutive bodies, got ids {link_ids}")
         self._root = link_ids[0]
         self._links = slice(link_ids[0], link_ids[0] + N_LINKS)
-        self.link_mass = self.model.body_mass[self._links].copy()  # kg, what the state's CoM weighs
+        # the state's centre of mass: link masses (kg) at their centres of mass (m, link frames)
+        self.link_mass = self.model.body_mass[self._links].copy()
+        self.link_com = self.model.body_ipos[self._links].copy()
         self._renderers: dict[tuple[int, int], mujoco.Renderer] = {}
         mujoco.mj_forward(self.model, self.data)
         self._build()
@@ -144,14 +146,12 @@ class FishBody(FishPhysics):
     def state(self) -> FishState:
         d = self.data
         links = self._links
-        # each link's centre-of-mass velocity from cvel (angular; linear at the tree's subtree_com)
-        arm = d.xipos[links] - d.subtree_com[self._root]
-        com_vel = d.cvel[links, 3:5] + np.cross(d.cvel[links, :3], arm)[:, :2]
+        com, com_vel = self.link_com_motion()
         share = self.link_mass / self.link_mass.sum()
         return FishState(
             time=float(d.time),
-            com_pos=share @ d.xipos[links, :2],
-            com_vel=share @ com_vel,
+            com_pos=share @ com[:, :2],
+            com_vel=share @ com_vel[:, :2],
             head_pos=d.xpos[self._root, :2].copy(),
             heading=wrap_angle(float(d.qpos[2])),
             yaw_rate=float(d.qvel[2]),
@@ -160,6 +160,14 @@ class FishBody(FishPhysics):
             link_pos=d.xpos[self._links].copy(),
             link_quat=d.xquat[self._links].copy(),
         )
+
+    def link_com_motion(self) -> tuple[np.ndarray, np.ndarray]:
+        """Each link's centre of mass (`link_com`) in the world (N_LINKS, 3) m and its velocity (m/s),
+        from cvel (angular velocity; linear velocity at the tree's subtree_com), valid after mj_forward."""
+        d, links = self.data, self._links
+        com = d.xpos[links] + np.einsum("kij,kj->ki", d.xmat[links].reshape(-1, 3, 3), self.link_com)
+        vel = d.cvel[links, 3:] + np.cross(d.cvel[links, :3], com - d.subtree_com[self._root])
+        return com, vel
 
     def render(self, width: int = 640, height: int = 480, camera: str = "top",
                overlay: Overlay | None = None) -> np.ndarray:

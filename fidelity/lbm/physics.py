@@ -1,13 +1,14 @@
 """High fidelity: the MuJoCo fish two-way coupled to a Taichi lattice-Boltzmann fluid.
 
 MuJoCo's fluid model is off; every physics step (0.004 s):
-1. MuJoCo's position/velocity stage (`mj_step1`) poses the links; the fluid window follows the fish's
+1. MuJoCo poses the links (`mj_forward`); the fluid window follows the fish's
    centre of mass by whole cells (window.py; entering cells get still water);
 2. `FishSurface` places Lagrangian markers on the skin by linear blend skinning, with their velocities;
 3. `substeps` LBM steps (as many as the lattice Mach limit needs at `max_surface_speed`): each moves the
    markers along their velocities, applies multi-direct-forcing immersed boundary and streams/collides;
 4. the marker forces, averaged over the substeps, become a force and torque per link (skinning weights),
-   plus the inertial feedback below, into `xfrc_applied`; `mj_step2` integrates with the PD servo.
+   plus the inertial feedback below, into `xfrc_applied`; MuJoCo integrates the links with the PD servo
+   (RK4, `mujoco_substeps` steps of physics_dt / mujoco_substeps, the wrench held).
 
 Stability of the explicit coupling (neutrally buoyant links, DESIGN.md §3). The immersed boundary force
 contains the reaction of the fluid the body accelerates: that inside the skin (mass = the link's own,
@@ -76,6 +77,7 @@ class LBMConfig:
     ib_iterations: int = 3  # multi-direct forcing passes
     kernel: str = "roma3"  # IB delta kernel
     added_mass: float = 2.0  # factor on the added mass rho pi (h + dx)^2 per length carried by each link
+    mujoco_substeps: int = 4  # MuJoCo RK4 steps per physics (coupling) step, fluid wrench held constant
     check_every: int = 25  # LBM steps between divergence checks
     arch: str = "cpu"  # Taichi backend: "cpu", "auto", "cuda", ...
 
@@ -86,6 +88,8 @@ class LBMConfig:
             raise ValueError(f"boundary must be 'far_field' or 'periodic', got {self.boundary!r}")
         if not (self.dx > 0 and self.max_surface_speed > 0 and 0 < self.max_lattice_speed <= 0.4):
             raise ValueError("dx and max_surface_speed must be > 0 and max_lattice_speed in (0, 0.4]")
+        if self.mujoco_substeps < 1:
+            raise ValueError(f"mujoco_substeps must be >= 1, got {self.mujoco_substeps}")
         if self.added_mass < 0:
             raise ValueError(f"added_mass factor must be >= 0, got {self.added_mass}")
 
@@ -153,15 +157,21 @@ class LBMFishPhysics(FishBody):
         cells_per_step = cfg.max_surface_speed * physics_dt / cfg.dx  # at the fastest skin point
         self.substeps = max(1, math.ceil(cells_per_step / cfg.max_lattice_speed))
         self.units = Units(dx=cfg.dx, dt=physics_dt / self.substeps, nu=cfg.nu, rho=cfg.rho)
+        self._coupling_dt = float(physics_dt)
         super().__init__(servo=servo, control_dt=control_dt, physics_dt=physics_dt)
 
     # ------------------------------------------------------------------------------- model and fluid
     def _configure(self, spec: mujoco.MjSpec) -> None:
-        """No MuJoCo fluid; each link gets an invisible added-mass geom (module doc)."""
+        """No MuJoCo fluid; each link gets an invisible added-mass geom (module doc). MuJoCo integrates
+        with RK4 in `mujoco_substeps` steps per physics step: the semi-implicit Euler step of the MuJoCo
+        fidelity loses linear momentum in O(dt) when the heavy added-mass geoms spin (measured in a
+        bang-bang C-start without fluid: 0.098 kg m/s at dt = 1 ms; RK4: 1e-5)."""
         super()._configure(spec)
+        spec.option.timestep = self._coupling_dt / self.config.mujoco_substeps
+        spec.option.integrator = mujoco.mjtIntegrator.mjINT_RK4
         plain = spec.copy().compile()
         links = [plain.body(f"link{i}").id for i in range(N_LINKS)]
-        self._physical_mass = plain.body_mass[links].copy()
+        self._physical = (plain.body_mass[links].copy(), plain.body_ipos[links].copy())
         profile = profile_from_model(plain)
         rho, factor = self.config.rho, self.config.added_mass
         dx = self.config.dx  # the diffuse interface drags fluid about one cell beyond the skin
@@ -206,7 +216,7 @@ class LBMFishPhysics(FishBody):
         u = self.units
         self._weight_scale = 1.0 / dx ** (self.dim - 1)  # m^(dim-1) -> cells^(dim-1), x 1 cell thick
         self._force_scale = u.rho * dx ** (self.dim + 1) / u.dt**2  # lattice -> N (2-D: N per m depth)
-        self.link_mass = self._physical_mass
+        self.link_mass, self.link_com = self._physical  # the fish's own masses, not the added ones
         self.timing = dict.fromkeys(("lbm", "ib", "mujoco", "python"), 0.0)
         self.window.centre_on(self._com_xy())
         pose = self.surface.pose(self.data)
@@ -237,7 +247,7 @@ class LBMFishPhysics(FishBody):
     def _physics_step(self) -> None:
         m, d, clock = self.model, self.data, time.perf_counter
         t0 = clock()
-        mujoco.mj_step1(m, d)
+        mujoco.mj_forward(m, d)
         t1 = clock()
         if self.config.follow:
             self.solver.shift(self.window.follow(self._com_xy(), self.config.follow_threshold))
@@ -280,7 +290,7 @@ class LBMFishPhysics(FishBody):
         self.fluid_wrench = hydro + internal  # N, N m: the fluid's wrench on each link about its CoM
         d.xfrc_applied[self._links] = self.fluid_wrench + compensation
         t4 = clock()
-        mujoco.mj_step2(m, d)
+        mujoco.mj_step(m, d, nstep=self.config.mujoco_substeps)
         t5 = clock()
         self.steps += 1
         timing = self.timing
@@ -319,15 +329,16 @@ class LBMFishPhysics(FishBody):
         return self.solver.total_momentum() * u.rho * u.dx ** (self.dim + 1) / u.dt
 
     def interior_momentum(self) -> np.ndarray:
-        """Momentum (3,) kg m/s of the fluid inside the skin, moving rigidly with the links (zero before
-        the first step): part of fluid_momentum() that moves with the body."""
+        """Momentum (3,) kg m/s of the fluid inside the skin as the coupling books it: moving rigidly with
+        the links at the start of the last physics step (zero before the first step); the internal-fluid
+        forces fed back so far add up to exactly this. Part of fluid_momentum()."""
         if self._interior_motion is None:
             return np.zeros(3)
         return self._inside.mass @ self._interior_motion[0]
 
     def _strip_motion(self, strip: StripInertia):
         """World centroid (N_LINKS, 3) of a strip distribution on each link, its velocity and the link's
-        angular velocity (from cvel, valid after mj_step1)."""
+        angular velocity (from cvel, valid after mj_forward)."""
         d = self.data
         local = np.stack([self.surface.profile.link_starts - strip.centroid, np.zeros(N_LINKS),
                           np.zeros(N_LINKS)], axis=1)
@@ -380,5 +391,4 @@ class LBMFishPhysics(FishBody):
                           RuntimeWarning, stacklevel=4)
 
     def _com_xy(self) -> np.ndarray:
-        x = self.data.xipos[self._links, :2]
-        return self._physical_mass @ x / self._physical_mass.sum()
+        return self.link_mass @ self.link_com_motion()[0][:, :2] / self.link_mass.sum()

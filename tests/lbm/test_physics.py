@@ -95,7 +95,7 @@ def test_window_follows_the_fish_by_whole_cells():
         p.step(np.zeros(5))
     com = p.state().com_pos
     moved = p.window.origin - start
-    assert moved[0] >= 2 and moved[1] == 0
+    assert moved[0] >= 2 and abs(moved[1]) <= 1  # y: the CoM starts on a cell boundary
     centre = (p.window.origin + (np.asarray(p.solver.shape[:2]) - 1) / 2) * p.units.dx
     assert np.all(np.abs(com - centre) <= p.units.dx)  # drift < 1 cell + rounding
 

@@ -145,7 +145,6 @@ class FishBody(FishPhysics):
 
     def state(self) -> FishState:
         d = self.data
-        links = self._links
         com, com_vel = self.link_com_motion()
         share = self.link_mass / self.link_mass.sum()
         return FishState(

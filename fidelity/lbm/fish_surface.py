@@ -24,8 +24,12 @@ Cost: `pose` is called every physics step, so the LBS is evaluated in its linear
 line coefficients, two small matrix products), the arc lengths from per-station Gram matrices, and the
 equal-arc-length search for all lines in one `searchsorted`; no Python loop over links or lines.
 
-Weights: 3-D surface area per marker (m^2); 2-D outline length per marker (m), with `depth` the local
-body height 2h(s) (m) to turn per-unit-depth forces into forces. World frame, SI units.
+Weights: 3-D surface area per marker (m^2); 2-D outline length per marker (m), with `depth` (m) the
+height that turns per-unit-depth forces into forces: each link's mean body height (the mean of 2h(s)
+over the link), blended across the joints by the skinning weights, and the fin's mean span on the fin.
+Piecewise constant rather than the local 2h(s): weights that vary along a closed outline break the
+cancellation of the pressure forces on it, and with 2h(s) a travelling-wave gait in D2Q9 swam backwards
+(-0.21 BL/s at dx = 0.02 m; +0.31 BL/s with these heights). World frame, SI units.
 """
 
 from __future__ import annotations
@@ -83,6 +87,14 @@ def profile_from_model(model: mujoco.MjModel) -> Profile:
     span = [np.abs(fin[np.isclose(fin_s, end), 2]).max() for end in (root, tip)]
     return Profile(s=s, half_width=w, half_height=h, link_starts=np.asarray(starts),
                    fin=(root, tip, span[0], span[1]))
+
+
+def link_heights(profile: Profile, n: int = 4000) -> np.ndarray:
+    """Mean body height 2h(s) (m) over each link's share of the body (the fin excluded), (N_LINKS,)."""
+    s = (np.arange(n) + 0.5) * profile.s[-1] / n
+    link = np.searchsorted(profile.link_starts[1:], s, side="right")
+    count = np.maximum(np.bincount(link, None, N_LINKS), 1)
+    return np.bincount(link, 2 * profile.at(s)[1], N_LINKS) / count
 
 
 def _cross(a: np.ndarray, b: np.ndarray, out: np.ndarray) -> np.ndarray:
@@ -187,7 +199,7 @@ class FishSurface:
         root, tip, span_root, span_tip = prof.fin
         n_fin = max(2, math.ceil((tip - root) / spacing))
         ds = (tip - root) / n_fin
-        fin_pts, fin_w, fin_depth = [], [], []
+        fin_pts, fin_w, fin_depth = [], [], []  # fin_depth: local span 2 * half (m)
         for s in root + (np.arange(n_fin) + 0.5) * ds:
             half = float(np.interp(s, [root, tip], [span_root, span_tip]))
             if dim == 2:
@@ -204,7 +216,8 @@ class FishSurface:
         n_body = lines * self.n_along
         # pose-independent parts of every pose's arrays: the fin's rows
         self._fin_weight = np.array(fin_w)
-        self._fin_depth = np.array(fin_depth)
+        self._fin_depth = np.full(len(fin_pts), np.mean(fin_depth))
+        self.link_depth = link_heights(prof)  # (N_LINKS,) m, 2-D depth of each link's body markers
         self._fin_link = np.zeros((len(fin_pts), N_LINKS))
         self._fin_link[:, -1] = 1.0
         self._n_body = n_body
@@ -290,7 +303,7 @@ class FishSurface:
         weights, depth, link_weights = np.empty(n), np.empty(n), np.empty((n, N_LINKS))
         weights[:n_body] = (static[:, -2].reshape(self.n_lines, n_along) * total).ravel()  # x line length
         weights[n_body:] = self._fin_weight
-        depth[:n_body] = 2 * np.interp(static[:, -1], self.profile.s, self.profile.half_height)
+        depth[:n_body] = static[:, :N_LINKS] @ self.link_depth
         depth[n_body:] = self._fin_depth
         link_weights[:n_body], link_weights[n_body:] = static[:, :N_LINKS], self._fin_link
         return SurfacePose(positions=positions, velocities=velocities, weights=weights,

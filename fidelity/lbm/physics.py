@@ -27,7 +27,8 @@ the response to forces by about M_a / (m + m_f) physics steps). State readouts (
 velocity) use the physical masses only.
 
 Lattice: D3Q19 in the 3-D window, or D2Q9 for the fish's horizontal section (`lattice="D2Q9"`), where
-forces per unit depth are multiplied by the local body height at each marker. Lattice units inside the
+forces per unit depth are multiplied by each link's mean body height (the fin's mean span on the fin;
+fish_surface.py explains why not the height at each marker). Lattice units inside the
 solver; SI units and the world frame here.
 """
 
@@ -44,7 +45,7 @@ import numpy as np
 from fidelity.body import N_LINKS, FishBody, ServoConfig
 from fidelity.lbm import boundary as bc
 from fidelity.lbm import runtime
-from fidelity.lbm.fish_surface import FishSurface, profile_from_model
+from fidelity.lbm.fish_surface import FishSurface, link_heights, profile_from_model
 from fidelity.lbm.geometry import MarkerSet
 from fidelity.lbm.immersed import ImmersedBoundary
 from fidelity.lbm.render import FIELD_KINDS, field_frame, outline_from_sides
@@ -178,8 +179,10 @@ class LBMFishPhysics(FishBody):
         added = strip_inertia(profile, lambda s, w, h: factor * rho * math.pi * (h + dx) ** 2)
         if self.dim == 3:  # fluid inside the skin: elliptical sections
             inside = strip_inertia(profile, lambda s, w, h: rho * math.pi * w * h)
-        else:  # the 2-D section's area, per unit depth, times the local height
-            inside = strip_inertia(profile, lambda s, w, h: rho * 4.0 * w * h)
+        else:  # the 2-D section's area, per unit depth, times the link's height (FishSurface's depth)
+            depth, starts = link_heights(profile), profile.link_starts[1:]
+            inside = strip_inertia(profile, lambda s, w, h: rho * 2.0 * w
+                                   * depth[np.searchsorted(starts, s, side="right")])
         self._inside, self._added = inside, added
         for i in range(N_LINKS):
             if added.mass[i] <= 0:

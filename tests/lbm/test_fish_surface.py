@@ -91,9 +91,11 @@ def test_area_and_outline_length(physics):
     surf2 = FishSurface(physics.model, 0.005, dim=2)
     pose2 = surf2.pose(posed(physics))
     assert pose2.weights.sum() == pytest.approx(outline, rel=0.01)
-    # 2-D depth: the local body height, 2 h(s), largest near the thickest section, fin span at the tail
-    assert pose2.depth.max() == pytest.approx(2 * prof.half_height.max(), rel=0.01)
-    assert pose2.depth[-1] == pytest.approx(2 * span_tip, rel=0.1)
+    # 2-D depth: each link's mean body height, the fin's mean span on the fin
+    link = np.searchsorted(prof.link_starts[1:], s, side="right")
+    means = [np.mean(2 * prof.at(s[link == k])[1]) for k in range(6)]
+    assert np.allclose(surf2.link_depth, means, rtol=1e-3)
+    assert pose2.depth[-1] == pytest.approx(span_root + span_tip, rel=0.05)
 
 
 def test_velocities_match_rigid_motion(physics):
@@ -209,7 +211,7 @@ def test_markers_at_equal_arc_length_of_the_dense_lines(physics, dim, dx):
         assert np.abs(pose.link_weights[rows] - resample(arc, u, skin)).max() < 1e-12
         weights = resample(arc, u, width[:, None])[:, 0] * arc[-1] / surf.n_along
         assert np.abs(pose.weights[rows] - weights).max() < 1e-12 * weights.max()
-        depth = 2 * surf.profile.at(resample(arc, u, s[:, None])[:, 0])[1]
+        depth = resample(arc, u, skin) @ surf.link_depth
         assert np.abs(pose.depth[rows] - depth).max() < 1e-12
 
 

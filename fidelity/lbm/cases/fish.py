@@ -341,9 +341,10 @@ def momentum_run(dx: float, duration: float, window: tuple[float, float], nu: fl
 @register("fish_momentum")
 def momentum(quick: bool, out: Path, dx=None, duration: float | None = None, window: float = 1.28,
              nu: float = NU) -> list[dict]:
-    """quick: dx = 0.02 for 0.5 s; full: dx = 0.02 and 0.01 for 1 s. Box `window` x `window` m x the tank
-    depth. Heading and CoM are compared at the end with the MuJoCo fidelity under the same command."""
-    duration = float(duration or (0.5 if quick else 1.0))
+    """quick: dx = 0.02; full: dx = 0.02 and 0.01; both 1 s (one episode). Box `window` x `window` m
+    x the tank depth. Heading and CoM are compared at the end with the MuJoCo fidelity under the same
+    command."""
+    duration = float(duration or 1.0)  # the env's episode, quick or full
     mj = swim(_mujoco_fish(), c_start, duration)
     mj_turn = math.degrees(math.remainder(mj["heading"][-1] - mj["heading"][0], 2 * math.pi))
     mj_shift = float(math.hypot(mj["com_x"][-1] - mj["com_x"][0], mj["com_y"][-1] - mj["com_y"][0]))

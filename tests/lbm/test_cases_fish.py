@@ -1,0 +1,143 @@
+"""Quick versions of the coupled-fish physics cases (fidelity/lbm/cases/fish.py) with the full runs' pass
+criteria. Each case runs once per module. Criteria the coupled model does not meet yet are strict xfails
+that quote the value measured when they were written (issue 4 notes): if one starts passing it fails
+as XPASS, and the marker must go."""
+
+import csv
+import math
+
+import numpy as np
+import pytest
+
+from fidelity.lbm import runtime
+from fidelity.lbm.cases import fish
+
+runtime.init("cpu")
+
+
+def _run(case, tmp_path_factory):
+    out = tmp_path_factory.mktemp(case.__name__)
+    rows = case(quick=True, out=out)
+    assert rows and all(np.isfinite(r["measured"]) for r in rows), rows
+    return rows, out
+
+
+def _select(rows, text):
+    chosen = [r for r in rows if text in r["quantity"]]
+    assert chosen, f"no row with {text!r} in {[r['quantity'] for r in rows]}"
+    return chosen
+
+
+def _failures(rows):
+    return [f"{r['quantity']}: {r['measured']:.4g} (ref. {r['reference']:.4g})"
+            for r in rows if not r["passed"]]
+
+
+def _history(path):
+    with path.open() as fh:
+        lines = list(csv.reader(fh))
+    return lines[0], np.array(lines[1:], dtype=float)
+
+
+@pytest.fixture(scope="module")
+def towed(tmp_path_factory):
+    return _run(fish.towed, tmp_path_factory)
+
+
+@pytest.fixture(scope="module")
+def decay(tmp_path_factory):
+    return _run(fish.free_decay, tmp_path_factory)
+
+
+@pytest.fixture(scope="module")
+def gait(tmp_path_factory):
+    return _run(fish.gait, tmp_path_factory)
+
+
+@pytest.fixture(scope="module")
+def cstart(tmp_path_factory):
+    return _run(fish.momentum, tmp_path_factory)
+
+
+def test_coast_ratio_is_the_friction_line_ode():
+    mass, wetted, v0, duration, n = 1.1, 0.074, 0.3, 2.0, 20000
+    v, dt = v0, duration / n
+
+    def accel(u):  # dv/dt = -1/2 rho v^2 A C_f(v L / nu) / m
+        return -0.5 * fish.RHO * u * u * wetted * fish.friction_line(u * fish.BODY_LENGTH / fish.NU)[0] / mass
+
+    for _ in range(n):  # midpoint rule
+        v += dt * accel(v + 0.5 * dt * accel(v))
+    assert fish.coast_ratio(v0, duration, mass, wetted, fish.NU) == pytest.approx(v / v0, rel=1e-6)
+
+
+def test_towed_drag_is_positive_and_recorded(towed):
+    rows, out = towed
+    drags = _select(rows, "drag (N)")
+    assert len(drags) == 3 and all(r["measured"] > 0 for r in drags), drags
+    names, data = _history(out / "fish_towed_D3Q19_dx0.02.csv")
+    assert names == ["t_s", "drag_N"] and len(data) == 250 and np.all(np.isfinite(data))
+
+
+def test_towed_drag_falls_with_refinement_2d(towed):
+    rows, _ = towed
+    trend = _select(rows, "drag dx=0.02 -> 0.01 (D2Q9)")
+    assert not _failures(trend), _failures(trend)
+
+
+@pytest.mark.xfail(strict=True, reason="under-resolved: at writing, quick drag 0.53 N (D3Q19 dx=0.02), "
+                   "0.50 N and 0.36 N (D2Q9 dx=0.02, 0.01, per-link heights) vs 0.025 N on the friction line")
+def test_towed_drag_within_factor_3_of_friction_line(towed):
+    rows, _ = towed
+    assert not _failures(_select(rows, "C_D(wetted)")), _failures(rows)
+
+
+def test_free_decay_slows_without_growing_oscillation(decay):
+    rows, _ = decay
+    checked = _select(rows, "speed(") + _select(rows, "max |joint|")
+    assert not _failures(checked), _failures(checked)
+
+
+@pytest.mark.xfail(strict=True, reason="at writing the speed rises by up to 4e-4 m/s at some control steps "
+                   "(ringing after the impulsive start; full runs: up to 0.015 m/s at dx = 0.01)")
+def test_free_decay_speed_monotonic(decay):
+    rows, _ = decay
+    rise = _select(rows, "largest speed rise")
+    assert not _failures(rise), _failures(rise)
+
+
+def test_gait_swims_forward_in_3d(gait):
+    rows, out = gait
+    forward = _select(rows, "forward speed (BL/s) D3Q19")
+    assert not _failures(forward), _failures(forward)
+    names, data = _history(out / "fish_gait_mujoco.csv")
+    assert names == ["t_s", "com_x", "com_y", "heading"] and np.all(np.isfinite(data))
+
+
+def test_gait_swims_forward_in_2d_at_two_resolutions(gait):
+    rows, _ = gait
+    assert not _failures(_select(rows, "D2Q9")), _failures(rows)
+
+
+def test_cstart_turns_and_moves_the_centre_of_mass(cstart):
+    rows, out = cstart
+    moved = _select(rows, "heading change") + _select(rows, "CoM displacement")
+    assert not _failures(moved), _failures(moved)
+    names, data = _history(out / "fish_momentum_D3Q19_dx0.02.csv")
+    assert names[:5] == ["t_s", "body_px", "body_py", "fluid_px", "fluid_py"]
+    assert math.isclose(data[-1, 0], 1.0, abs_tol=1e-9) and np.all(np.isfinite(data))
+
+
+def test_cstart_conserves_momentum_over_the_episode(cstart):
+    rows, _ = cstart
+    balance = _select(rows, "over the episode")
+    assert not _failures(balance), _failures(balance)
+
+
+@pytest.mark.xfail(strict=True, reason="during the C-start the imbalance peaks at 46 % of the peak body "
+                   "momentum (dx = 0.02): the added-mass compensation lags one physics step, so the momentum "
+                   "M_a (v_n - v_n-1) is in transit; it telescopes away by the episode's end")
+def test_cstart_momentum_balance_at_every_step(cstart):
+    rows, _ = cstart
+    balance = _select(rows, "max |dp_body")
+    assert not _failures(balance), _failures(balance)

@@ -51,7 +51,8 @@ def test_policy_saved_on_mujoco_runs_in_lbm(tmp_path):
     mj = gymnasium.make("FishFastStart-v0", sim="mujoco")
     SAC("MlpPolicy", mj, buffer_size=10, learning_starts=0, seed=0, device="cpu",
         policy_kwargs={"net_arch": [8]}).save(tmp_path / "model.zip")
-    lbm = gymnasium.make("FishFastStart-v0", sim="lbm", lattice="D2Q9", **TINY)
+    # the "cpu" resolution (dx = 0.02 m) in 2-D and a small window: a whole episode of an untrained policy
+    lbm = gymnasium.make("FishFastStart-v0", sim="lbm", lattice="D2Q9", window=(0.8, 0.8), sponge=0.08)
     SAC.load(tmp_path / "model.zip", env=lbm, device="cpu")  # SB3's own space check
     policy = load_sac(tmp_path / "model.zip", lbm)
     obs, _ = lbm.reset(seed=0, options={"escape_direction": math.radians(60)})

@@ -284,7 +284,7 @@ class LBMFishPhysics(FishBody):
         forces = self.ib.take_force_sum()
         t_ib += clock() - t3
         t3 = clock()
-        # the fluid's force on the body, N (2-D: per unit depth times the local height)
+        # the fluid's force on the body, N (2-D: per unit depth times each marker's depth, m)
         forces *= -self._force_scale / self.substeps
         if self.dim == 2:
             forces = np.concatenate([forces * pose.depth[:, None], np.zeros((len(forces), 1))], axis=1)

@@ -129,19 +129,18 @@ class LBMSolver:
         self._f, self._fl, self._wall = store.f, store.fl, store.wall  # populations, force used, walls
         self.rho, self.vel = store.rho_buf, store.vel_buf  # pooled: at least `shape`, cells beyond unused
         self._stat = ti.ndarray(ti.f32, shape=(1,))
-        # integer parameters of the sweep: one array for steps, one for moment boxes (uploaded on change)
-        self._ip = {mode: ti.ndarray(ti.i32, shape=(st.N_IPARAMS,))
-                    for mode in (st.MODE_STEP, st.MODE_UNFORCED)}
+        # integer parameters of the sweep, one array for steps and one for moment boxes: numpy arrays
+        # passed straight to the kernel (cheaper than re-uploading a Taichi ndarray when a box changes)
+        ip = np.zeros(st.N_IPARAMS, np.int32)
+        ip[: 1 + len(self.rest)] = (self.nb,) + self.rest
+        ip[st.I_N2] = self.rest[1] if dim == 3 else 1
+        self._ip = {mode: ip.copy() for mode in (st.MODE_STEP, st.MODE_UNFORCED)}
         self._fp = ti.ndarray(ti.f32, shape=(st.N_FPARAMS,))
-        self._ip_host = np.zeros(st.N_IPARAMS, np.int32)
-        self._ip_host[: 1 + len(self.rest)] = (self.nb,) + self.rest
-        self._ip_host[st.I_N2] = self.rest[1] if dim == 3 else 1
         fp = np.zeros(st.N_FPARAMS, np.float32)
         fp[[st.F_TAU, st.F_SMAG, st.F_SPONGE]] = (self.tau, st.smagorinsky_coefficient(self.smagorinsky),
                                                   self.boundaries.sponge_strength)
         fp[st.F_BODY: st.F_BODY + dim] = self.body_force or (0.0,) * dim
         self._fp.from_numpy(fp)
-        self._ip_key = dict.fromkeys(self._ip)
         self._g_ambient = None  # ambient populations (shifted g), set on the first shift()
         self._gathered = None  # force box currently copied into the lane-layout force array
         self.force_box = (tuple([0] * dim), shape)
@@ -332,13 +331,9 @@ class LBMSolver:
         return self.rest[0], self.rest[1] if self.dim == 3 else 1
 
     def _set_params(self, mode: int, box, fbox) -> None:
-        ip = self._ip_host
+        ip = self._ip[mode]
         for start, corner in zip((st.I_LO, st.I_HI, st.I_FLO, st.I_FHI), (*box, *fbox), strict=True):
             ip[start: start + self.dim] = corner
-        key = ip.tobytes()
-        if key != self._ip_key[mode]:
-            self._ip[mode].from_numpy(ip)
-            self._ip_key[mode] = key
 
     def _run(self, mode: int) -> None:
         self._stepper.sweep(self._f, self._fl, self._wall, self.rho, self.vel, self._ip[mode], self._fp,

@@ -145,12 +145,11 @@ class FishBody(FishPhysics):
 
     def state(self) -> FishState:
         d = self.data
-        com, com_vel = self.link_com_motion()
-        share = self.link_mass / self.link_mass.sum()
+        com_pos, com_vel = self.centre_of_mass()
         return FishState(
             time=float(d.time),
-            com_pos=share @ com[:, :2],
-            com_vel=share @ com_vel[:, :2],
+            com_pos=com_pos,
+            com_vel=com_vel,
             head_pos=d.xpos[self._root, :2].copy(),
             heading=wrap_angle(float(d.qpos[2])),
             yaw_rate=float(d.qvel[2]),
@@ -160,13 +159,21 @@ class FishBody(FishPhysics):
             link_quat=d.xquat[self._links].copy(),
         )
 
-    def link_com_motion(self) -> tuple[np.ndarray, np.ndarray]:
-        """Each link's centre of mass (`link_com`) in the world (N_LINKS, 3) m and its velocity (m/s),
-        from cvel (angular velocity; linear velocity at the tree's subtree_com), valid after mj_forward."""
+    def link_points(self, local: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """World position (N_LINKS, 3) m and velocity (m/s) of one point fixed in each link frame, given
+        in the link frames `local` (N_LINKS, 3) m; from cvel (angular velocity; linear velocity at the
+        tree's subtree_com), valid after mj_forward."""
         d, links = self.data, self._links
-        com = d.xpos[links] + np.einsum("kij,kj->ki", d.xmat[links].reshape(-1, 3, 3), self.link_com)
-        vel = d.cvel[links, 3:] + np.cross(d.cvel[links, :3], com - d.subtree_com[self._root])
-        return com, vel
+        points = d.xpos[links] + np.einsum("kij,kj->ki", d.xmat[links].reshape(-1, 3, 3), local)
+        vel = d.cvel[links, 3:] + np.cross(d.cvel[links, :3], points - d.subtree_com[self._root])
+        return points, vel
+
+    def centre_of_mass(self) -> tuple[np.ndarray, np.ndarray]:
+        """Position (2,) m and velocity (2,) m/s of the fish's centre of mass in the plane: `link_mass`
+        at the links' centres of mass `link_com`."""
+        com, vel = self.link_points(self.link_com)
+        share = self.link_mass / self.link_mass.sum()
+        return share @ com[:, :2], share @ vel[:, :2]
 
     def render(self, width: int = 640, height: int = 480, camera: str = "top",
                overlay: Overlay | None = None) -> np.ndarray:

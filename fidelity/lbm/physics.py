@@ -115,19 +115,12 @@ def make_config(resolution: str = "cpu", **overrides) -> LBMConfig:
 
 @dataclass(frozen=True)
 class StripInertia:
-    """Per link (N_LINKS,): mass (kg), centroid arc length from the nose (m), yaw inertia about it
-    (kg m^2) of a mass distribution along the body."""
+    """Per link (N_LINKS,): mass (kg), centroid (N_LINKS, 3) in the link frame (m) and yaw inertia about
+    it (kg m^2) of a mass distribution along the body."""
 
     mass: np.ndarray
     centroid: np.ndarray
     inertia: np.ndarray
-
-    def __add__(self, other: StripInertia) -> StripInertia:
-        mass = self.mass + other.mass
-        c = (self.mass * self.centroid + other.mass * other.centroid) / np.maximum(mass, 1e-300)
-        inertia = (self.inertia + self.mass * (self.centroid - c) ** 2
-                   + other.inertia + other.mass * (other.centroid - c) ** 2)
-        return StripInertia(mass, c, inertia)
 
 
 def strip_inertia(profile, per_length, n: int = 4000) -> StripInertia:
@@ -140,9 +133,11 @@ def strip_inertia(profile, per_length, n: int = 4000) -> StripInertia:
     mu = per_length(s, w, h) * (tip / n)
     link = np.searchsorted(profile.link_starts[1:], s, side="right")
     mass = np.bincount(link, mu, N_LINKS)
-    c = np.bincount(link, mu * s, N_LINKS) / np.maximum(mass, 1e-300)
+    c = np.bincount(link, mu * s, N_LINKS) / np.maximum(mass, 1e-300)  # arc length from the nose (m)
     inertia = np.bincount(link, mu * (s - c[link]) ** 2, N_LINKS)
-    return StripInertia(mass, c, inertia)
+    local = np.zeros((N_LINKS, 3))
+    local[:, 0] = profile.link_starts - c  # each link's frame points nose-wards along +x
+    return StripInertia(mass, local, inertia)
 
 
 class LBMFishPhysics(FishBody):
@@ -152,7 +147,6 @@ class LBMFishPhysics(FishBody):
     def __init__(self, resolution: str = "cpu", servo: ServoConfig = ServoConfig(), control_dt: float = 0.02,
                  physics_dt: float = 0.004, **options):
         self.config = cfg = make_config(resolution, **options)
-        self.resolution = resolution
         self.dim = 3 if cfg.lattice == "D3Q19" else 2
         runtime.init(cfg.arch)
         cells_per_step = cfg.max_surface_speed * physics_dt / cfg.dx  # at the fastest skin point
@@ -192,7 +186,7 @@ class LBMFishPhysics(FishBody):
             geom.type = mujoco.mjtGeom.mjGEOM_BOX
             half = math.sqrt(3.0 * added.inertia[i] / added.mass[i])  # box of yaw inertia M (2a)^2 / 12
             geom.size = [max(half, 1e-4), 1e-4, 1e-4]
-            geom.pos = [profile.link_starts[i] - added.centroid[i], 0.0, 0.0]
+            geom.pos = added.centroid[i]
             geom.mass = added.mass[i]
             geom.contype = geom.conaffinity = 0
             geom.group = 5
@@ -221,7 +215,7 @@ class LBMFishPhysics(FishBody):
         self._force_scale = u.rho * dx ** (self.dim + 1) / u.dt**2  # lattice -> N (2-D: N per m depth)
         self.link_mass, self.link_com = self._physical  # the fish's own masses, not the added ones
         self.timing = dict.fromkeys(("lbm", "ib", "mujoco", "python"), 0.0)
-        self.window.centre_on(self._com_xy())
+        self.window.centre_on(self.centre_of_mass()[0])
         pose = self.surface.pose(self.data)
         markers = MarkerSet(self.window.to_lattice(pose.positions), pose.weights * self._weight_scale,
                             np.zeros(len(pose.weights), dtype=np.int64))
@@ -253,7 +247,7 @@ class LBMFishPhysics(FishBody):
         mujoco.mj_forward(m, d)
         t1 = clock()
         if self.config.follow:
-            self.solver.shift(self.window.follow(self._com_xy(), self.config.follow_threshold))
+            self.solver.shift(self.window.follow(self.centre_of_mass()[0], self.config.follow_threshold))
         pose = self.surface.pose(d)
         cells = self.window.to_lattice(pose.positions)
         if self.window.margin(cells) < self._margin:
@@ -266,7 +260,6 @@ class LBMFishPhysics(FishBody):
         self._check_mach(speed)
         weights = pose.weights * self._weight_scale
         t_ib = t_lbm = 0.0
-        t2 = clock()
         for k in range(self.substeps):
             ta = clock()
             self.ib.set_markers(cells + k * speed, speed, weights if k == 0 else None)
@@ -280,10 +273,9 @@ class LBMFishPhysics(FishBody):
                                          f"{err}") from err
             t_ib += tb - ta
             t_lbm += clock() - tb
-        t3 = clock()
+        t2 = clock()
         forces = self.ib.take_force_sum()
-        t_ib += clock() - t3
-        t3 = clock()
+        t_ib += clock() - t2
         # the fluid's force on the body, N (2-D: per unit depth times each marker's depth, m)
         forces *= -self._force_scale / self.substeps
         if self.dim == 2:
@@ -296,35 +288,35 @@ class LBMFishPhysics(FishBody):
         mujoco.mj_step(m, d, nstep=self.config.mujoco_substeps)
         t5 = clock()
         self.steps += 1
-        timing = self.timing
-        timing["mujoco"] += t1 - t0 + t5 - t4
+        timing, t_mujoco = self.timing, t1 - t0 + t5 - t4
+        timing["mujoco"] += t_mujoco
         timing["lbm"] += t_lbm
         timing["ib"] += t_ib
-        timing["python"] += t2 - t1 + t4 - t3 + (t3 - t2 - t_lbm - t_ib)
+        timing["python"] += t5 - t0 - t_mujoco - t_lbm - t_ib
 
     def _inertial_feedback(self) -> tuple[np.ndarray, np.ndarray]:
         """Two (N_LINKS, 6) wrenches about each link's centre of mass over the last physics step: the
         internal-fluid term (M_int a_int, I_int alpha_int), a_int the acceleration of the fluid inside the
         skin, which starts at rest and then moves with the link; the added-mass compensation (M_a a,
         I_a alpha) with the link's own acceleration (zero at the first step)."""
-        out = []
-        for name, strip, prev in (("inside", self._inside, self._interior_motion),
-                                  ("added", self._added, self._prev_motion)):
-            centroid, vel, omega = self._strip_motion(strip)
-            wrench = np.zeros((N_LINKS, 6))
-            out.append(wrench)
-            if name == "inside":
-                self._interior_motion = (vel, omega)
-                prev = prev or (np.zeros_like(vel), np.zeros_like(omega))
-            else:
-                self._prev_motion = (vel, omega)
-                if prev is None:
-                    continue
-            force = strip.mass[:, None] * (vel - prev[0]) / self.physics_dt
+        at_rest = (0.0, 0.0)
+        inside, self._interior_motion = self._strip_wrench(self._inside, self._interior_motion or at_rest)
+        added, self._prev_motion = self._strip_wrench(self._added, self._prev_motion)
+        return inside, added
+
+    def _strip_wrench(self, strip: StripInertia, prev):
+        """Wrench (N_LINKS, 6) of `strip` accelerated from the motion `prev` (centroid velocity (N_LINKS, 3)
+        m/s, yaw rate (N_LINKS,) rad/s; None: no wrench) to the links' motion now, and the motion now."""
+        centroid, vel = self.link_points(strip.centroid)
+        spin = self.data.cvel[self._links, 2]
+        wrench = np.zeros((N_LINKS, 6))
+        if prev is not None:
+            prev_vel, prev_spin = prev
+            force = strip.mass[:, None] * (vel - prev_vel) / self.physics_dt
             wrench[:, :3] = force
             wrench[:, 3:] = np.cross(centroid - self.data.xipos[self._links], force)
-            wrench[:, 5] += strip.inertia * (omega[:, 2] - prev[1][:, 2]) / self.physics_dt
-        return out[0], out[1]
+            wrench[:, 5] += strip.inertia * (spin - prev_spin) / self.physics_dt
+        return wrench, (vel, spin)
 
     def fluid_momentum(self) -> np.ndarray:
         """Momentum (3,) kg m/s of all the fluid in the window (3-D; for 2-D, per m of depth, (2,))."""
@@ -338,18 +330,6 @@ class LBMFishPhysics(FishBody):
         if self._interior_motion is None:
             return np.zeros(3)
         return self._inside.mass @ self._interior_motion[0]
-
-    def _strip_motion(self, strip: StripInertia):
-        """World centroid (N_LINKS, 3) of a strip distribution on each link, its velocity and the link's
-        angular velocity (from cvel, valid after mj_forward)."""
-        d = self.data
-        local = np.stack([self.surface.profile.link_starts - strip.centroid, np.zeros(N_LINKS),
-                          np.zeros(N_LINKS)], axis=1)
-        centroid = d.xpos[self._links] + np.einsum("kij,kj->ki", d.xmat[self._links].reshape(N_LINKS, 3, 3),
-                                                   local)
-        twist = d.cvel[self._links]  # (angular, linear at subtree_com of the root), world frame
-        omega = twist[:, :3]
-        return centroid, twist[:, 3:] + np.cross(omega, centroid - d.subtree_com[self._root]), omega
 
     # ------------------------------------------------------------------------------- fields and images
     def field(self, kind: str) -> np.ndarray:
@@ -392,6 +372,3 @@ class LBMFishPhysics(FishBody):
                           f"step (lattice Mach {fastest * math.sqrt(3):.2f}), above max_lattice_speed = "
                           f"{self.config.max_lattice_speed}; raise max_surface_speed to take more substeps",
                           RuntimeWarning, stacklevel=4)
-
-    def _com_xy(self) -> np.ndarray:
-        return self.link_mass @ self.link_com_motion()[0][:, :2] / self.link_mass.sum()

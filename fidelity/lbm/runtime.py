@@ -48,8 +48,14 @@ def init(arch: str = "cpu", threads: int | None = None, seed: int = 0, debug: bo
     return backend
 
 
-def is_cpu() -> bool:
-    """True when the initialised backend runs on the CPU (x64/arm64)."""
+def requested_arch() -> str:
+    """The arch `init` was called with ("cpu", "auto", ...); raises before initialisation."""
     if not _state:
         raise RuntimeError("call fidelity.lbm.runtime.init(arch) before creating a solver")
+    return _state["requested"]
+
+
+def is_cpu() -> bool:
+    """True when the initialised backend runs on the CPU (x64/arm64); raises before initialisation."""
+    requested_arch()
     return _state["backend"] in ("x64", "arm64")

@@ -93,6 +93,7 @@ class LBMSolver:
                  boundaries: bc.Boundaries | None = None, check_every: int = 100,
                  body_force: tuple[float, ...] | None = None, max_velocity: float = 0.5,
                  lanes: int | None = None):
+        runtime.requested_arch()  # refuses a solver before runtime.init(arch)
         self.lattice = lat = get_lattice(lattice)
         self.dim = dim = lat.dim
         self.shape = shape = tuple(int(n) for n in shape)
@@ -122,7 +123,7 @@ class LBMSolver:
         self.stride = self.ncb + _PAD
         self._stepper = st.get_stepper(lat, self.L, self.collision, self.smagorinsky > 0, self.faces,
                                        self.boundaries.ambient_rho, tuple(self.boundaries.ambient_u),
-                                       self.body_force is not None, runtime.is_cpu())
+                                       self.body_force is not None)
 
         self.force = ti.Vector.field(dim, ti.f32, shape=shape)
         store = storage.acquire(self, self._stepper.key, self.L, lat.q, shape, self.stride)

@@ -9,7 +9,7 @@ so that solvers of one configuration reuse the compiled kernels. Lattice units t
 Lane layout: the populations are one ndarray of L-wide fp32 vectors indexed (parity, direction, j).
 Lane l of block b holds x = l * nb + b (nb = nx / L), so one loop iteration updates L cells along x with
 vector instructions and the periodic wrap in x is a lane rotation; j = (b * ny + y) * nz + z (3-D) or
-b * ny + y (2-D). On the CPU the loop is parallel over (block, y) with a serial loop over the last axis.
+b * ny + y (2-D). The sweep is one flat parallel loop over (block, y[, z]).
 Populations are stored shifted (g = f - w_i) and post-collision; a step pulls g from the neighbours with
 the boundary rules of boundary.py, collides, and writes the other parity. Faces normal to y/z are handled
 for whole vectors; the x faces touch only the first lane of block 0 and the last lane of block nb - 1,
@@ -40,13 +40,12 @@ _CACHE: dict = {}
 
 
 def get_stepper(lattice, lanes: int, collision: str, les: bool, faces: list, ambient_rho: float,
-                ambient_u: tuple, body_force: bool, serial: bool) -> "Stepper":
+                ambient_u: tuple, body_force: bool) -> "Stepper":
     """The shared Stepper for this static configuration (created on first use)."""
     key = (lattice.name, lanes, collision, les, tuple((f.kind, f.moving, f.rho, f.sponge) for f in faces),
-           float(ambient_rho), tuple(float(v) for v in ambient_u[: lattice.dim]), body_force, serial)
+           float(ambient_rho), tuple(float(v) for v in ambient_u[: lattice.dim]), body_force)
     if key not in _CACHE:
-        _CACHE[key] = Stepper(lattice, lanes, collision, les, faces, ambient_rho, ambient_u, body_force,
-                              serial)
+        _CACHE[key] = Stepper(lattice, lanes, collision, les, faces, ambient_rho, ambient_u, body_force)
         _CACHE[key].key = key
     return _CACHE[key]
 
@@ -55,7 +54,7 @@ def get_stepper(lattice, lanes: int, collision: str, les: bool, faces: list, amb
 class Stepper:
     """Compiled kernels for one static configuration (see module doc)."""
 
-    def __init__(self, lattice, lanes, collision, les, faces, ambient_rho, ambient_u, body_force, serial):
+    def __init__(self, lattice, lanes, collision, les, faces, ambient_rho, ambient_u, body_force):
         lat = self.lattice = lattice
         self.dim = dim = lat.dim
         self.L = lanes
@@ -65,7 +64,6 @@ class Stepper:
         self.les = les
         self.faces = faces
         self.has_body_force = body_force
-        self.serial = serial
         self.has_sponge = any(f.sponge > 0 for f in faces)
         amb = lat.equilibrium(ambient_rho, list(ambient_u[:dim]))
         self.g_ambient = [float(v) for v in amb - lat.w]

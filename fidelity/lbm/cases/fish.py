@@ -73,7 +73,7 @@ def _physics(lattice: str, dx: float, **options):
     key = (lattice, float(dx), tuple(sorted(options.items())))
     if key not in _SHARED:
         _SHARED[key] = LBMFishPhysics("cpu", lattice=lattice, dx=dx, control_dt=PHYSICS_DT,
-                                      physics_dt=PHYSICS_DT, arch=runtime._state.get("requested", "cpu"),
+                                      physics_dt=PHYSICS_DT, arch=runtime.requested_arch(),
                                       **options)
     return _SHARED[key]
 

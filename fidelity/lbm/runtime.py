@@ -4,6 +4,12 @@
 initialisation raises, because re-initialising Taichi would destroy every existing field. Kernels are
 compiled in fp32 with fast math and kept in Taichi's offline cache (in `<repo>/.taichi_cache` unless the
 environment variable TI_OFFLINE_CACHE_FILE_PATH says otherwise), so a second run does not pay the JIT.
+
+CPU threads (Linux): the threads Taichi starts are pinned round-robin to the CPUs the process may use, so
+that its parallel workers run on distinct cores. Unpinned, the scheduler's wake-up placement kept both
+workers of a 2-core machine on one CPU for whole runs (measured: 64×52×25 D3Q19 sweep 2.55 ms with both
+workers on CPU 0, 1.58 ms pinned; per-thread CPU time from /proc/self/task). `pin_threads=False` leaves
+placement to the OS, e.g. when several processes share the machine with fewer threads each.
 """
 
 from __future__ import annotations
@@ -18,12 +24,15 @@ CACHE_DIR = Path(__file__).resolve().parents[2] / ".taichi_cache"
 _state: dict = {}
 
 
-def init(arch: str = "cpu", threads: int | None = None, seed: int = 0, debug: bool = False) -> str:
+def init(arch: str = "cpu", threads: int | None = None, seed: int = 0, debug: bool = False,
+         pin_threads: bool | None = None) -> str:
     """Initialise Taichi once; returns the backend actually in use ("x64", "cuda", ...).
 
     arch: "cpu" (default), "cuda", "vulkan", "metal", or "auto" (the first GPU backend present, else CPU).
     threads: CPU threads (default: all cores). seed: Taichi's random seed (the fluid kernels use no
     randomness and no order-dependent atomic sums, so CPU runs are bit-reproducible).
+    pin_threads: pin Taichi's CPU threads to distinct cores (module doc); default: when Taichi uses all the
+    CPUs the process may use (threads None or equal to their number) on a CPU backend.
     """
     if arch not in ARCHS:
         raise ValueError(f"unknown arch {arch!r}; choose one of {ARCHS}")
@@ -39,8 +48,11 @@ def init(arch: str = "cpu", threads: int | None = None, seed: int = 0, debug: bo
         kwargs["offline_cache_file_path"] = str(CACHE_DIR)
     if threads is not None:
         kwargs["cpu_max_num_threads"] = int(threads)
+    started = _thread_ids()
     ti.init(**kwargs)
     backend = ti.lang.impl.current_cfg().arch.name
+    if backend in ("x64", "arm64") and _should_pin(pin_threads, threads):
+        _pin(sorted(_thread_ids() - started))
     if arch not in ("auto", "cpu") and backend != arch:
         raise RuntimeError(f"Taichi backend {arch!r} was requested but is not available (got {backend!r}); "
                            "use arch='auto' to fall back to the CPU")
@@ -59,3 +71,31 @@ def is_cpu() -> bool:
     """True when the initialised backend runs on the CPU (x64/arm64); raises before initialisation."""
     requested_arch()
     return _state["backend"] in ("x64", "arm64")
+
+
+def _thread_ids() -> set[int]:
+    """Ids of this process's threads (Linux; empty elsewhere)."""
+    try:
+        return {int(t) for t in os.listdir("/proc/self/task")}
+    except OSError:
+        return set()
+
+
+def _should_pin(pin_threads: bool | None, threads: int | None) -> bool:
+    if not hasattr(os, "sched_setaffinity"):
+        return False
+    if pin_threads is not None:
+        return pin_threads
+    cpus = len(os.sched_getaffinity(0))
+    return cpus > 1 and (threads is None or threads == cpus)
+
+
+def _pin(thread_ids: list[int]) -> None:
+    """Pin threads, in creation order, round-robin to the allowed CPUs: consecutive threads (Taichi's
+    workers are started together) land on distinct CPUs."""
+    cpus = sorted(os.sched_getaffinity(0))
+    for k, tid in enumerate(thread_ids):
+        try:
+            os.sched_setaffinity(tid, {cpus[k % len(cpus)]})
+        except OSError:  # the thread ended meanwhile
+            pass

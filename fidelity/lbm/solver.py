@@ -135,7 +135,7 @@ class LBMSolver:
         ip = np.zeros(st.N_IPARAMS, np.int32)
         ip[: 1 + len(self.rest)] = (self.nb,) + self.rest
         ip[st.I_N2] = self.rest[1] if dim == 3 else 1
-        self._ip = {mode: ip.copy() for mode in (st.MODE_STEP, st.MODE_UNFORCED)}
+        self._ip = {"step": ip.copy(), "moments": ip.copy()}
         self._fp = ti.ndarray(ti.f32, shape=(st.N_FPARAMS,))
         fp = np.zeros(st.N_FPARAMS, np.float32)
         fp[[st.F_TAU, st.F_SMAG, st.F_SPONGE]] = (self.tau, st.smagorinsky_coefficient(self.smagorinsky),
@@ -158,9 +158,9 @@ class LBMSolver:
         `check_every` steps (raises LBMDivergenceError)."""
         full = self._box(None)
         fbox = self._gather()
-        self._set_params(st.MODE_STEP, full, fbox)
+        self._set_params("step", full, fbox)
         for _ in range(int(n)):
-            self._run(st.MODE_STEP)
+            self._stepper.sweep(self._f, self._fl, self._wall, self._ip["step"], self._fp, self._p)
             self._p ^= 1
             self.steps += 1
             if self.check_every and self.steps % self.check_every == 0:
@@ -186,8 +186,8 @@ class LBMSolver:
         the populations the next step() will collide."""
         box = self._box((lo, hi))
         if np.all(box[1] > box[0]):
-            self._set_params(st.MODE_UNFORCED, box, (box[0], box[0]))
-            self._run(st.MODE_UNFORCED)
+            self._set_params("moments", box, (box[0], box[0]))
+            self._stepper.box_moments(self._f, self._wall, self.rho, self.vel, self._ip["moments"], self._p)
 
     def initialize(self, rho: np.ndarray | float = 1.0, vel: np.ndarray | None = None) -> None:
         """Set every cell to the equilibrium of density rho (scalar or array of `shape`) and velocity vel
@@ -331,11 +331,7 @@ class LBMSolver:
     def _sizes(self) -> tuple[int, int]:
         return self.rest[0], self.rest[1] if self.dim == 3 else 1
 
-    def _set_params(self, mode: int, box, fbox) -> None:
+    def _set_params(self, mode: str, box, fbox) -> None:
         ip = self._ip[mode]
         for start, corner in zip((st.I_LO, st.I_HI, st.I_FLO, st.I_FHI), (*box, *fbox), strict=True):
             ip[start: start + self.dim] = corner
-
-    def _run(self, mode: int) -> None:
-        self._stepper.sweep(self._f, self._fl, self._wall, self.rho, self.vel, self._ip[mode], self._fp,
-                            self._p, mode)

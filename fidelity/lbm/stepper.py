@@ -24,7 +24,6 @@ from fidelity.lbm import boundary as bc
 from fidelity.lbm.collision import collide
 from fidelity.lbm.lattice import dot_c, moments, velocity
 
-MODE_STEP, MODE_UNFORCED = 0, 1
 # integer parameters: nb, n1, n2, then four corners of 3 entries: sweep lo, sweep hi, force lo, force hi
 I_NB, I_N1, I_N2, I_LO, I_HI, I_FLO, I_FHI, N_IPARAMS = 0, 1, 2, 3, 6, 9, 12, 15
 # float parameters: tau, Smagorinsky coefficient 18 sqrt(2) C^2, sponge strength, body force (3)
@@ -300,24 +299,9 @@ class Stepper:
             f[1 - p, i, idx] = out[i]
 
     @ti.func
-    def _write_moments(self, rho_out: ti.template(), vel_out: ti.template(), ip: ti.template(), b, r, drho,
-                       u):
-        for lane in ti.static(range(self.L)):
-            x = b + lane * ip[I_NB]
-            if ip[I_LO] <= x and x < ip[I_HI]:
-                uv = ti.Vector([u[a][lane] for a in ti.static(range(self.dim))])
-                if ti.static(self.dim == 2):
-                    rho_out[x, r[0]] = 1.0 + drho[lane]
-                    vel_out[x, r[0]] = uv
-                else:
-                    rho_out[x, r[0], r[1]] = 1.0 + drho[lane]
-                    vel_out[x, r[0], r[1]] = uv
-
-    @ti.func
-    def _cell(self, f: ti.template(), fl: ti.template(), wall: ti.template(), rho_out: ti.template(),
-              vel_out: ti.template(), ip: ti.template(), fp: ti.template(), p, mode: ti.template(), b, r,
-              xfaces: ti.template()):
-        """Update (or take the moments of) the L cells of block b, row r (rest coordinates). With xfaces,
+    def _cell(self, f: ti.template(), fl: ti.template(), wall: ti.template(), ip: ti.template(),
+              fp: ti.template(), p, b, r, xfaces: ti.template()):
+        """Update the L cells of block b, row r (rest coordinates). With xfaces,
         the first lane of block 0 and the last of block nb - 1 take the x faces' rules, cell by cell;
         without, x is treated as periodic (blocks that touch no x face)."""
         nb = ip[I_NB]
@@ -333,9 +317,7 @@ class Stepper:
                     if ti.static(self.lattice.c[i][0] == -1):
                         g[i][self.L - 1] = self._pull(f, wall, ip, p, i, False, [nb * self.L - 1] + r)[0]
         drho, j = moments(self.lattice, g)
-        if ti.static(mode == MODE_UNFORCED):
-            self._write_moments(rho_out, vel_out, ip, b, r, drho, velocity(j, drho))
-        elif ti.static(self.has_body_force):
+        if ti.static(self.has_body_force):
             self._collide_store(f, ip, fp, p, b, r, g, drho, j, self._read_force(fl, ip, fp, b, r))
         else:  # rows away from the force box skip the Guo terms (a uniform branch per row)
             if self._in_force_rows(ip, r):
@@ -344,9 +326,8 @@ class Stepper:
                 self._collide_store(f, ip, fp, p, b, r, g, drho, j, [])
 
     @ti.func
-    def _rows(self, f: ti.template(), fl: ti.template(), wall: ti.template(), rho_out: ti.template(),
-              vel_out: ti.template(), ip: ti.template(), fp: ti.template(), p, mode: ti.template(), b0,
-              nblocks, stride, xfaces: ti.template()):
+    def _rows(self, f: ti.template(), fl: ti.template(), wall: ti.template(), ip: ti.template(),
+              fp: ti.template(), p, b0, nblocks, stride, xfaces: ti.template()):
         """_cell over blocks b0 + e * stride (e < nblocks) and the rows of the sweep box, as one flat
         parallel loop over (block, y[, z]): Taichi's CPU runtime hands out tasks of >= 512 iterations,
         so a loop over blocks or rows only would run on one thread for small grids."""
@@ -358,26 +339,37 @@ class Stepper:
             e = t // (ny * nz)
             y = ip[I_LO + 1] + (t // nz) % ny
             if ti.static(self.dim == 2):
-                self._cell(f, fl, wall, rho_out, vel_out, ip, fp, p, mode, b0 + e * stride, [y], xfaces)
+                self._cell(f, fl, wall, ip, fp, p, b0 + e * stride, [y], xfaces)
             else:
                 z = ip[I_LO + 2] + t % nz
-                self._cell(f, fl, wall, rho_out, vel_out, ip, fp, p, mode, b0 + e * stride, [y, z], xfaces)
+                self._cell(f, fl, wall, ip, fp, p, b0 + e * stride, [y, z], xfaces)
 
     @ti.kernel
-    def sweep(self, f: ti.template(), fl: ti.template(), wall: ti.template(), rho_out: ti.template(),
-              vel_out: ti.template(), ip: ti.types.ndarray(), fp: ti.types.ndarray(), p: ti.i32,
-              mode: ti.template()):
-        """One pass over the sweep box of ip: a step (mode 0, parity p -> 1 - p) or the moments of the
-        streamed populations without the force (mode 1), written to rho_out/vel_out (natural fields).
-        With non-periodic x faces, the blocks touching them (0 and nb - 1) run in a second loop, so that
-        the bulk loop carries no x-face branch (which would keep LLVM from vectorizing it well)."""
+    def sweep(self, f: ti.template(), fl: ti.template(), wall: ti.template(), ip: ti.types.ndarray(),
+              fp: ti.types.ndarray(), p: ti.i32):
+        """One step over the sweep box of ip, parity p -> 1 - p. With non-periodic x faces, the blocks
+        touching them (0 and nb - 1) run in a second loop, so that the bulk loop carries no x-face branch
+        (which would keep LLVM from vectorizing it well)."""
         nb = ip[I_NB]
         if ti.static(self.faces[0].kind == "periodic"):
-            self._rows(f, fl, wall, rho_out, vel_out, ip, fp, p, mode, 0, nb, 1, False)
+            self._rows(f, fl, wall, ip, fp, p, 0, nb, 1, False)
         else:
-            self._rows(f, fl, wall, rho_out, vel_out, ip, fp, p, mode, 1, ti.max(nb - 2, 0), 1, False)
-            self._rows(f, fl, wall, rho_out, vel_out, ip, fp, p, mode, 0, ti.min(nb, 2), ti.max(nb - 1, 1),
-                       True)
+            self._rows(f, fl, wall, ip, fp, p, 1, ti.max(nb - 2, 0), 1, False)
+            self._rows(f, fl, wall, ip, fp, p, 0, ti.min(nb, 2), ti.max(nb - 1, 1), True)
+
+    @ti.kernel
+    def box_moments(self, f: ti.template(), wall: ti.template(), rho_out: ti.template(),
+                    vel_out: ti.template(), ip: ti.types.ndarray(), p: ti.i32):
+        """rho and u = sum c f / rho (without force) of the populations the next step collides, cell by
+        cell (point mode) in the box [lo, hi) of ip, written to the natural fields rho_out/vel_out: a box
+        narrower than the grid costs only its own cells (a lane-mode sweep would touch every x block)."""
+        for I in ti.grouped(ti.ndrange(*[(ip[I_LO + a], ip[I_HI + a]) for a in ti.static(range(self.dim))])):
+            pos = [I[a] for a in ti.static(range(self.dim))]
+            g = [self._pull(f, wall, ip, p, i, False, pos)[0] for i in ti.static(range(self.lattice.q))]
+            drho, j = moments(self.lattice, g)
+            u = velocity(j, drho)
+            rho_out[I] = 1.0 + drho
+            vel_out[I] = ti.Vector([u[a] for a in ti.static(range(self.dim))])
 
     @ti.kernel
     def worst(self, f: ti.template(), n: ti.i32, p: ti.i32, out: ti.types.ndarray()):

@@ -9,7 +9,8 @@ so that solvers of one configuration reuse the compiled kernels. Lattice units t
 Lane layout: the populations are one ndarray of L-wide fp32 vectors indexed (parity, direction, j).
 Lane l of block b holds x = l * nb + b (nb = nx / L), so one loop iteration updates L cells along x with
 vector instructions and the periodic wrap in x is a lane rotation; j = (b * ny + y) * nz + z (3-D) or
-b * ny + y (2-D). The sweep is one flat parallel loop over (block, y[, z]).
+b * ny + y (2-D). The sweep is two flat parallel loops over (block, y[, z]): one over the cells that touch
+no face, one over the rest.
 Populations are stored shifted (g = f - w_i) and post-collision; a step pulls g from the neighbours with
 the boundary rules of boundary.py, collides, and writes the other parity. Faces normal to y/z are handled
 for whole vectors; the x faces touch only the first lane of block 0 and the last lane of block nb - 1,
@@ -64,6 +65,7 @@ class Stepper:
         self.faces = faces
         self.has_body_force = body_force
         self.has_sponge = any(f.sponge > 0 for f in faces)
+        self.periodic = all(f.kind == "periodic" for f in faces)
         amb = lat.equilibrium(ambient_rho, list(ambient_u[:dim]))
         self.g_ambient = [float(v) for v in amb - lat.w]
         self.tang = [[a for a in range(dim) if a != k // 2] for k in range(2 * dim)]
@@ -104,10 +106,11 @@ class Stepper:
         return ti.Vector([0.0] * (self.L if ti.static(vec) else 1), dt=ti.f32)
 
     @ti.func
-    def _shift(self, ip: ti.template(), pos, a: ti.template(), c: ti.template()):
-        """Coordinate pos[a] - c, wrapped when axis a is periodic."""
+    def _shift(self, ip: ti.template(), pos, a: ti.template(), c: ti.template(), wrap: ti.template()):
+        """Coordinate pos[a] - c, wrapped when axis a is periodic (and `wrap`: rows away from the faces
+        never need it)."""
         s = pos[a] - c
-        if ti.static(c != 0):
+        if ti.static(c != 0 and wrap):
             if ti.static(self.faces[2 * a].kind == "periodic"):
                 n = self._n(ip, a)
                 s = ti.select(s < 0, s + n, ti.select(s >= n, s - n, s))
@@ -159,13 +162,14 @@ class Stepper:
 
     @ti.func
     def _pull(self, f: ti.template(), wall: ti.template(), ip: ti.template(), p, i: ti.template(),
-              vec: ti.template(), pos):
+              vec: ti.template(), pos, interior: ti.template()):
         """Pre-collision population i of the cell(s) at pos, streamed with the boundary rules.
-        vec: lane mode (pos[0] is the block; x faces are handled by the caller) or point mode (natural)."""
-        cands = ti.static(self.cands[i, vec])
+        vec: lane mode (pos[0] is the block; x faces are handled by the caller) or point mode (natural).
+        interior: the row touches no y/z face (lane mode): plain streaming, no face tests."""
+        cands = ti.static([] if interior else self.cands[i, vec])
         res = self._zero(vec)
         if ti.static(len(cands) == 0):
-            res = self._stream_slip(f, ip, p, i, vec, pos, [])
+            res = self._stream_slip(f, ip, p, i, vec, pos, [], interior)
         else:
             outs = [self._outside(ip, pos, cd) for cd in ti.static(cands)]
             code = 0
@@ -173,7 +177,7 @@ class Stepper:
                 if ti.static(cands[k].kind != "free_slip"):
                     code = ti.select(outs[k], k + 1, code)
             if code == 0:
-                res = self._stream_slip(f, ip, p, i, vec, pos, outs)
+                res = self._stream_slip(f, ip, p, i, vec, pos, outs, False)
             for k in ti.static(range(len(cands))):
                 if ti.static(cands[k].kind != "free_slip"):
                     if code == k + 1:
@@ -182,12 +186,13 @@ class Stepper:
 
     @ti.func
     def _stream_slip(self, f: ti.template(), ip: ti.template(), p, i: ti.template(), vec: ti.template(), pos,
-                     outs):
-        """Streaming, with specular reflection on the free-slip faces the source lies beyond."""
+                     outs, interior: ti.template()):
+        """Streaming, with specular reflection on the free-slip faces the source lies beyond (none for an
+        interior row)."""
         cands = ti.static(self.cands[i, vec])
-        slip = ti.static(self.slip[i, vec])
+        slip = ti.static([] if interior else self.slip[i, vec])
         direction = i
-        for m in ti.static(range(len(self.mirrors[i, vec]))):
+        for m in ti.static(range(0 if interior else len(self.mirrors[i, vec]))):
             sub, mirror = ti.static(self.mirrors[i, vec][m])
             hit = True
             for k in ti.static(slip):
@@ -197,9 +202,9 @@ class Stepper:
                     hit = hit and not outs[k]
             direction = ti.select(hit, mirror, direction)
         ci = ti.static(self.cint[i])
-        src = [pos[0]] + [self._shift(ip, pos, a, ci[a]) for a in ti.static(range(1, self.dim))]
+        src = [pos[0]] + [self._shift(ip, pos, a, ci[a], not interior) for a in ti.static(range(1, self.dim))]
         if ti.static(not vec):
-            src[0] = self._shift(ip, pos, 0, ci[0])
+            src[0] = self._shift(ip, pos, 0, ci[0], True)
         for k in ti.static(slip):
             a = ti.static(cands[k].axis)
             src[a] = ti.select(outs[k], pos[a], src[a])
@@ -300,22 +305,24 @@ class Stepper:
 
     @ti.func
     def _cell(self, f: ti.template(), fl: ti.template(), wall: ti.template(), ip: ti.template(),
-              fp: ti.template(), p, b, r, xfaces: ti.template()):
-        """Update the L cells of block b, row r (rest coordinates). With xfaces,
+              fp: ti.template(), p, b, r, xfaces: ti.template(), interior: ti.template()):
+        """Update the L cells of block b, row r (rest coordinates); interior: the row touches no y/z face.
+        With xfaces,
         the first lane of block 0 and the last of block nb - 1 take the x faces' rules, cell by cell;
         without, x is treated as periodic (blocks that touch no x face)."""
         nb = ip[I_NB]
         pos = [b] + r
-        g = [self._pull(f, wall, ip, p, i, True, pos) for i in ti.static(range(self.lattice.q))]
+        g = [self._pull(f, wall, ip, p, i, True, pos, interior) for i in ti.static(range(self.lattice.q))]
         if ti.static(xfaces):
             if b == 0:
                 for i in ti.static(range(self.lattice.q)):
                     if ti.static(self.lattice.c[i][0] == 1):
-                        g[i][0] = self._pull(f, wall, ip, p, i, False, [0] + r)[0]
+                        g[i][0] = self._pull(f, wall, ip, p, i, False, [0] + r, False)[0]
             if b == nb - 1:
                 for i in ti.static(range(self.lattice.q)):
                     if ti.static(self.lattice.c[i][0] == -1):
-                        g[i][self.L - 1] = self._pull(f, wall, ip, p, i, False, [nb * self.L - 1] + r)[0]
+                        g[i][self.L - 1] = self._pull(f, wall, ip, p, i, False, [nb * self.L - 1] + r,
+                                                             False)[0]
         drho, j = moments(self.lattice, g)
         if ti.static(self.has_body_force):
             self._collide_store(f, ip, fp, p, b, r, g, drho, j, self._read_force(fl, ip, fp, b, r))
@@ -326,36 +333,86 @@ class Stepper:
                 self._collide_store(f, ip, fp, p, b, r, g, drho, j, [])
 
     @ti.func
-    def _rows(self, f: ti.template(), fl: ti.template(), wall: ti.template(), ip: ti.template(),
-              fp: ti.template(), p, b0, nblocks, stride, xfaces: ti.template()):
-        """_cell over blocks b0 + e * stride (e < nblocks) and the rows of the sweep box, as one flat
-        parallel loop over (block, y[, z]): Taichi's CPU runtime hands out tasks of >= 512 iterations,
-        so a loop over blocks or rows only would run on one thread for small grids."""
-        ny = ip[I_HI + 1] - ip[I_LO + 1]
-        nz = 1
+    def _row(self, ip: ti.template(), u, lo: ti.template(), mz):
+        """(y, z) of row u (< my * mz) of the box of rows [lo, n1 - lo) x [lo, n2 - lo), mz = its z size."""
+        return lo + u // mz, lo + u % mz
+
+    @ti.func
+    def _shell_row(self, ip: ti.template(), u):
+        """(y, z) of row u of the shell: the rows on the y faces (all z), then those on the z faces (3-D).
+        A row on two faces of a 1-cell-wide axis comes twice (updated twice, with the same result)."""
+        ny, nz = ip[I_N1], ip[I_N2]
+        y, z = (u // nz) * (ny - 1), u % nz
         if ti.static(self.dim == 3):
-            nz = ip[I_HI + 2] - ip[I_LO + 2]
-        for t in range(nblocks * ny * nz):
-            e = t // (ny * nz)
-            y = ip[I_LO + 1] + (t // nz) % ny
-            if ti.static(self.dim == 2):
-                self._cell(f, fl, wall, ip, fp, p, b0 + e * stride, [y], xfaces)
-            else:
-                z = ip[I_LO + 2] + t % nz
-                self._cell(f, fl, wall, ip, fp, p, b0 + e * stride, [y, z], xfaces)
+            if u >= 2 * nz:
+                y, z = 1 + (u - 2 * nz) // 2, ((u - 2 * nz) % 2) * (nz - 1)
+        return y, z
+
+    @ti.func
+    def _shell_rows(self, ip: ti.template()):
+        n = 2 * ip[I_N2]
+        if ti.static(self.dim == 3):
+            n += 2 * ti.max(ip[I_N1] - 2, 0)
+        return n
+
+    @ti.func
+    def _update(self, f: ti.template(), fl: ti.template(), wall: ti.template(), ip: ti.template(),
+                fp: ti.template(), p, b, y, z, xfaces: ti.template(), interior: ti.template()):
+        if ti.static(self.dim == 2):
+            self._cell(f, fl, wall, ip, fp, p, b, [y], xfaces, interior)
+        else:
+            self._cell(f, fl, wall, ip, fp, p, b, [y, z], xfaces, interior)
+
+    @ti.func
+    def _rows(self, f: ti.template(), fl: ti.template(), wall: ti.template(), ip: ti.template(),
+              fp: ti.template(), p, part: ti.template()):
+        """One flat parallel loop over (block, row) of a part of the grid (see sweep):
+        "all": every block and row, x periodic; "interior": the blocks away from non-periodic x faces on
+        the rows that touch no y/z face (no boundary test); "boundary": the rest (the y/z face rows, and
+        with non-periodic x faces blocks 0 and nb - 1 on every row)."""
+        nb, ny, nz = ip[I_NB], ip[I_N1], ip[I_N2]
+        xfaces = ti.static(self.faces[0].kind != "periodic")
+        b0 = ti.static(1 if xfaces else 0)
+        inner = ti.max(nb - 2 * b0, 0)  # blocks away from the x faces
+        if ti.static(part == "all"):
+            for t in range(nb * ny * nz):
+                y, z = self._row(ip, t % (ny * nz), 0, nz)
+                self._update(f, fl, wall, ip, fp, p, t // (ny * nz), y, z, False, False)
+        elif ti.static(part == "interior"):
+            my, mz = ti.max(ny - 2, 0), nz
+            if ti.static(self.dim == 3):
+                mz = ti.max(nz - 2, 0)
+            for t in range(inner * my * mz):
+                y, z = self._row(ip, t % (my * mz), 1, mz)
+                self._update(f, fl, wall, ip, fp, p, b0 + t // (my * mz), y, z, False, True)
+        else:
+            shell = self._shell_rows(ip)
+            edges = 0  # blocks 0 and nb - 1, when the x faces are not periodic
+            if ti.static(xfaces):
+                edges = ti.min(nb, 2)
+            for t in range(edges * ny * nz + inner * shell):
+                b, y, z = 0, 0, 0
+                if t < edges * ny * nz:
+                    b = (t // (ny * nz)) * (nb - 1)
+                    y, z = self._row(ip, t % (ny * nz), 0, nz)
+                else:
+                    u = t - edges * ny * nz
+                    b = b0 + u // shell
+                    y, z = self._shell_row(ip, u % shell)
+                self._update(f, fl, wall, ip, fp, p, b, y, z, xfaces, False)
 
     @ti.kernel
     def sweep(self, f: ti.template(), fl: ti.template(), wall: ti.template(), ip: ti.types.ndarray(),
               fp: ti.types.ndarray(), p: ti.i32):
-        """One step over the sweep box of ip, parity p -> 1 - p. With non-periodic x faces, the blocks
-        touching them (0 and nb - 1) run in a second loop, so that the bulk loop carries no x-face branch
-        (which would keep LLVM from vectorizing it well)."""
-        nb = ip[I_NB]
-        if ti.static(self.faces[0].kind == "periodic"):
-            self._rows(f, fl, wall, ip, fp, p, 0, nb, 1, False)
+        """One step of the whole grid, parity p -> 1 - p. With any non-periodic face, two loops: the
+        interior (rows and blocks that touch no face: plain streaming, which LLVM vectorizes cleanly; the
+        bulk of the work) and the boundary (every face test; x faces cell by cell on the outer lanes of
+        blocks 0 and nb - 1). Fully periodic grids take one loop."""
+        if ti.static(self.periodic):
+            self._rows(f, fl, wall, ip, fp, p, "all")
         else:
-            self._rows(f, fl, wall, ip, fp, p, 1, ti.max(nb - 2, 0), 1, False)
-            self._rows(f, fl, wall, ip, fp, p, 0, ti.min(nb, 2), ti.max(nb - 1, 1), True)
+            self._rows(f, fl, wall, ip, fp, p, "interior")
+            self._rows(f, fl, wall, ip, fp, p, "boundary")
 
     @ti.kernel
     def box_moments(self, f: ti.template(), wall: ti.template(), rho_out: ti.template(),
@@ -365,7 +422,8 @@ class Stepper:
         narrower than the grid costs only its own cells (a lane-mode sweep would touch every x block)."""
         for I in ti.grouped(ti.ndrange(*[(ip[I_LO + a], ip[I_HI + a]) for a in ti.static(range(self.dim))])):
             pos = [I[a] for a in ti.static(range(self.dim))]
-            g = [self._pull(f, wall, ip, p, i, False, pos)[0] for i in ti.static(range(self.lattice.q))]
+            g = [self._pull(f, wall, ip, p, i, False, pos, False)[0]
+                 for i in ti.static(range(self.lattice.q))]
             drho, j = moments(self.lattice, g)
             u = velocity(j, drho)
             rho_out[I] = 1.0 + drho

@@ -19,7 +19,7 @@ Per body: `body_wrench(points)` gives the force and torque of the fluid on each 
 rigid-body estimate (`rigid_internal_momentum`) or any other (e.g. lattice-integrated) momentum.
 
 On CPU the marker loops run serially, so the spreading is bit-reproducible (and faster than contended
-atomics); on GPU they run in parallel with atomic adds.
+atomics or parallel dispatch); on GPU they run in parallel with atomic adds.
 Marker positions/velocities may change every step through `set_markers` (fields are reused: no
 allocation, no recompilation).
 """
@@ -104,22 +104,22 @@ class ImmersedBoundary:
         self.n_bodies, self._iterations, self.kernel = markers.n_bodies, int(iterations), kernel
         self.width = KERNEL_WIDTH.get(kernel, 0)
         self._phi = _phi_func(kernel)
-        # CPU: serial marker loops (bit-reproducible spreading; measured no slower than parallel loops for
-        # 5,000 markers on a loaded 2-core machine, whose launch overhead dominates); GPU: parallel atomics
+        # CPU: serial marker loops (bit-reproducible spreading; measured faster than parallel loops, whose
+        # dispatch costs more than the work: 5,000-marker sphere apply 1.75 ms serial, 2.29 ms with the
+        # non-spreading loops parallel; 284-marker fish 0.16 / 0.35 ms); GPU: parallel, atomic adds
         self._serial = runtime.is_cpu()
         dim, n, w = self.dim, self.n, self.width
         self._wdims = [w] * dim  # support node offsets: ti.ndrange(*self._wdims)
-        self.weight = ti.field(ti.f32, n)
         self.base = ti.Vector.field(dim, ti.i32, n)          # lowest support node of each marker
         self.spread_base = ti.Vector.field(dim, ti.i32, n)   # ... where the force was last spread
         self.phi = ti.Matrix.field(dim, w, ti.f32, n)        # 1-D kernel weights of the support nodes
         self.u_m = ti.Vector.field(dim, ti.f32, n)           # interpolated fluid velocity
         self.rho_m = ti.field(ti.f32, n)                     # interpolated density
         self.f_m = ti.Vector.field(dim, ti.f32, n)           # force each marker puts into the fluid
-        self.f_sum = ti.Vector.field(dim, ti.f32, n)         # ... summed over applies since take_force_sum()
-        self.weight.from_numpy(markers.weights.astype(np.float32))
+        self._w32 = np.ascontiguousarray(markers.weights, dtype=np.float32)  # read by the kernels
         self.body_ids = markers.body_ids.copy()
-        self._f_host = np.zeros((n, dim), np.float32)
+        self._f_host = np.zeros((n, dim), np.float32)        # written by apply(): this apply's forces
+        self._f_sum = np.zeros((n, dim))                     # summed over applies since take_force_sum()
         self._box = None          # box of the last apply(), [lo, hi)
         self._written = False     # force holds this IB's contribution from the last apply()
         self.set_markers(markers.positions, velocities)
@@ -151,7 +151,7 @@ class ImmersedBoundary:
             w = np.asarray(weights, dtype=np.float32).reshape(-1)
             if w.shape != (self.n,) or not np.all(w > 0):
                 raise ValueError(f"weights must be {self.n} positive marker volumes, got shape {w.shape}")
-            self.weight.from_numpy(w)
+            self._w32 = w.copy()
         self.positions, self.velocities = pos, vel
         self._pos32 = np.ascontiguousarray(pos, dtype=np.float32)   # read by the kernels (zero-copy on CPU)
         self._vel32 = np.ascontiguousarray(vel, dtype=np.float32)
@@ -168,7 +168,8 @@ class ImmersedBoundary:
         """Compute this step's IB force into `solver.force` (call once before each solver.step())."""
         lo, hi = self.box()
         self.solver.compute_unforced_moments(lo, hi)
-        self._apply_kernel(self._pos32, self._vel32, int(self._written))
+        self._apply_kernel(self._pos32, self._vel32, self._w32, self._f_host, int(self._written))
+        self._f_sum += self._f_host
         self._written = True
         self._box = self._support
 
@@ -190,14 +191,13 @@ class ImmersedBoundary:
 
     def marker_forces(self) -> np.ndarray:
         """(n, dim) force each marker put into the fluid at the last apply() (lattice force units)."""
-        self._export(self._f_host)
         return self._f_host.astype(np.float64)
 
     def take_force_sum(self) -> np.ndarray:
-        """(n, dim) marker forces summed over the applies since the last call (lattice force units), then
-        reset to zero: one readout for several LBM substeps."""
-        self._export_sum(self._f_host)
-        return self._f_host.astype(np.float64)
+        """(n, dim) marker forces summed over the applies since the last call (lattice force units, float64
+        sum of the fp32 forces), then reset to zero: one readout for several LBM substeps."""
+        out, self._f_sum = self._f_sum, np.zeros_like(self._f_sum)
+        return out
 
     def body_wrench(self, points=None) -> tuple[np.ndarray, np.ndarray]:
         """Force (n_bodies, dim) and torque (n_bodies, 1 or 3) of the fluid ON each body from its markers.
@@ -272,8 +272,10 @@ class ImmersedBoundary:
         self._clear_spread(1)
 
     @ti.kernel
-    def _apply_kernel(self, pos: _F32_2D, vel: _F32_2D, clear: ti.i32):
-        """All of apply() after the moments, in one launch (launches cost ~0.1-0.4 ms each on CPU)."""
+    def _apply_kernel(self, pos: _F32_2D, vel: _F32_2D, weight: ti.types.ndarray(dtype=ti.f32, ndim=1),
+                      out: _F32_2D, clear: ti.i32):
+        """All of apply() after the moments, in one launch (launches cost ~0.1-0.2 ms each on CPU); the
+        marker forces are written to `out` (host memory, zero-copy on CPU)."""
         # 1. zero the force this IB spread at the previous apply()
         self._clear_spread(clear)
         # 2. kernel weights at the new positions
@@ -284,7 +286,7 @@ class ImmersedBoundary:
             ti.loop_config(serialize=self._serial)
             for k in range(self.n):
                 target = ti.Vector([vel[k, a] for a in ti.static(range(self.dim))])
-                df = 2.0 * self.rho_m[k] * (target - self.u_m[k]) * self.weight[k]
+                df = 2.0 * self.rho_m[k] * (target - self.u_m[k]) * weight[k]
                 if ti.static(it == 0):
                     self.f_m[k] = df
                 else:
@@ -297,22 +299,10 @@ class ImmersedBoundary:
         for k in range(self.n):
             b, p, f = self.base[k], self.phi[k], self.f_m[k]
             self.spread_base[k] = b
-            self.f_sum[k] += f
+            for a in ti.static(range(self.dim)):
+                out[k, a] = f[a]
             for J in ti.static(ti.grouped(ti.ndrange(*self._wdims))):
                 self.solver.force[b + J] += self._delta(p, J) * f
-
-    @ti.kernel
-    def _export(self, out: _F32_2D):
-        for k in range(self.n):
-            for a in ti.static(range(self.dim)):
-                out[k, a] = self.f_m[k][a]
-
-    @ti.kernel
-    def _export_sum(self, out: _F32_2D):
-        for k in range(self.n):
-            for a in ti.static(range(self.dim)):
-                out[k, a] = self.f_sum[k][a]
-            self.f_sum[k] = ti.Vector.zero(ti.f32, self.dim)
 
 
 def _cross(a: np.ndarray, b: np.ndarray) -> np.ndarray:

@@ -40,15 +40,20 @@ def _lane_count(nx: int, lanes: int | None) -> int:
 
 @ti.kernel
 def _gather_force(force: ti.template(), fl: ti.template(), nb: ti.i32, n1: ti.i32, n2: ti.i32,
-                  lo: ti.types.ndarray(), hi: ti.types.ndarray(), keep: ti.i32):
-    """Copy force (natural layout) into the lane-layout array fl inside [lo, hi); zeros if keep == 0."""
-    for I in ti.grouped(ti.ndrange(*[(lo[a], hi[a]) for a in ti.static(range(force.n))])):
-        j = (I[0] % nb) * n1 + I[1]
-        if ti.static(force.n == 3):
-            j = j * n2 + I[2]
-        v = force[I] * ti.cast(keep, ti.f32)
-        for a in ti.static(range(force.n)):
-            fl[a, j][I[0] // nb] = v[a]
+                  boxes: ti.types.ndarray()):
+    """Zero the lane-layout force array fl in the box boxes[0:dim], boxes[3:3 + dim] (the last box
+    copied), then copy force (natural layout) into fl in the box boxes[6:6 + dim], boxes[9:9 + dim]."""
+    for part in ti.static(range(2)):
+        for I in ti.grouped(ti.ndrange(*[(boxes[6 * part + a], boxes[6 * part + 3 + a])
+                                         for a in ti.static(range(force.n))])):
+            j = (I[0] % nb) * n1 + I[1]
+            if ti.static(force.n == 3):
+                j = j * n2 + I[2]
+            v = ti.Vector.zero(ti.f32, force.n)
+            if ti.static(part == 1):
+                v = force[I]
+            for a in ti.static(range(force.n)):
+                fl[a, j][I[0] // nb] = v[a]
 
 
 @ti.kernel
@@ -185,7 +190,7 @@ class LBMSolver:
         """In the box [lo, hi) write into rho/vel the moments rho and sum c f / rho (WITHOUT the force) of
         the populations the next step() will collide."""
         box = self._box((lo, hi))
-        if np.all(box[1] > box[0]):
+        if all(h > low for low, h in zip(*box, strict=True)):
             self._set_params("moments", box, (box[0], box[0]))
             self._stepper.box_moments(self._f, self._wall, self.rho, self.vel, self._ip["moments"], self._p)
 
@@ -306,26 +311,28 @@ class LBMSolver:
                                  "viscosity or resolution, or use collision='regularized' with smagorinsky")
 
     # ----------------------------------------------------------------------------------- internals
-    def _box(self, box) -> tuple[np.ndarray, np.ndarray]:
+    def _box(self, box) -> tuple[tuple[int, ...], tuple[int, ...]]:
+        """Box (lo, hi) clipped to the grid, as int tuples; None: the whole grid."""
         if box is None:
-            return np.zeros(self.dim, np.int32), np.array(self.shape, np.int32)
-        lo, hi = (np.asarray(v, dtype=np.int64).reshape(-1) for v in box)
+            return (0,) * self.dim, self.shape
+        lo, hi = (np.asarray(v).reshape(-1) for v in box)
         if lo.size != self.dim or hi.size != self.dim:
             raise ValueError(f"box corners need {self.dim} components, got {lo} and {hi}")
-        lo = np.clip(lo, 0, self.shape).astype(np.int32)
-        hi = np.clip(hi, lo, self.shape).astype(np.int32)
+        lo = tuple(min(max(int(v), 0), n) for v, n in zip(lo, self.shape, strict=True))
+        hi = tuple(min(max(int(v), a), n) for v, a, n in zip(hi, lo, self.shape, strict=True))
         return lo, hi
 
-    def _gather(self) -> tuple[np.ndarray, np.ndarray]:
-        """Copy the force field inside force_box into the lane layout (clearing the previous box if it
-        moved); returns the box."""
-        box = self._box(self.force_box) if self.force_box is not None else (np.zeros(self.dim, np.int32),) * 2
-        key = tuple(box[0]) + tuple(box[1])
-        if self._gathered is not None and self._gathered[0] != key:
-            _gather_force(self.force, self._fl, self.nb, *self._sizes(), *self._gathered[1], 0)
-        if np.all(box[1] > box[0]):
-            _gather_force(self.force, self._fl, self.nb, *self._sizes(), *box, 1)
-        self._gathered = (key, box)
+    def _gather(self) -> tuple[tuple[int, ...], tuple[int, ...]]:
+        """Copy the force field inside force_box into the lane layout, zeroing first the box copied last
+        (one launch); returns the box."""
+        box = self._box(self.force_box) if self.force_box is not None else ((0,) * self.dim,) * 2
+        boxes = np.zeros(12, np.int32)
+        if self._gathered is not None:
+            boxes[0: self.dim], boxes[3: 3 + self.dim] = self._gathered
+        boxes[6: 6 + self.dim], boxes[9: 9 + self.dim] = box
+        if boxes.any():
+            _gather_force(self.force, self._fl, self.nb, *self._sizes(), boxes)
+        self._gathered = box
         return box
 
     def _sizes(self) -> tuple[int, int]:

@@ -199,7 +199,7 @@ def test_internal_fluid_rate_of_a_rigid_body():
 
 
 def _compiled_kernel_count() -> int:
-    names = ("_apply_kernel", "_interpolate_kernel", "_export")
+    names = ("_apply_kernel", "_interpolate_kernel")
     return sum(len(getattr(ImmersedBoundary, n)._primal.compiled_kernels) for n in names)
 
 

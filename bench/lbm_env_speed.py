@@ -5,8 +5,10 @@
     python bench/lbm_env_speed.py --preset gpu       # on a CUDA machine (Taichi arch "auto")
     python bench/lbm_env_speed.py --json             # last line: {"cpu": {"wall_per_physical_s": ...}, ...}
 
-Each preset: build the env, run one warm-up control step (JIT compile, offline cache), reset, then time one
-1 s episode (50 control steps) of seeded uniformly random actions. The breakdown (wall s per physical s)
+Each preset: build the env, run one warm-up control step (JIT compile, offline cache), then time
+`--episodes` 1 s episodes (50 control steps each, default 3) of seeded uniformly random actions and report
+the median episode and the range (the shared VM's speed drifts by tens of per cent). The breakdown (wall s
+per physical s)
 comes from the fidelity's own clocks: "lbm" (stream/collide steps), "ib" (marker update, immersed
 boundary forcing, force readout), "mujoco" (mj_step1/mj_step2), "python" (surface pose, window, wrenches
 and the rest of the coupling); "env" is what the env and task add on top. On a GPU, kernel launches are
@@ -27,12 +29,9 @@ import training  # noqa: F401  (registers the env)
 from fidelity.lbm.physics import RESOLUTIONS
 
 
-def measure(preset: str, lattice: str, seed: int = 0) -> dict:
-    env = gymnasium.make("FishFastStart-v0", sim="lbm", resolution=preset, lattice=lattice)
+def episode(env, rng, seed: int) -> dict:
+    """Time one episode: wall s per physical s and its breakdown."""
     physics = env.unwrapped.physics
-    rng = np.random.default_rng(seed)
-    env.reset(seed=seed)
-    env.step(rng.uniform(-1, 1, 5).astype(np.float32))  # compile
     env.reset(seed=seed)
     physics.timing = dict.fromkeys(physics.timing, 0.0)
     start = time.perf_counter()
@@ -45,11 +44,23 @@ def measure(preset: str, lattice: str, seed: int = 0) -> dict:
     parts = {k: v / physical for k, v in physics.timing.items()}
     parts["env"] = wall / physical - sum(parts.values())
     cells = int(np.prod(physics.solver.shape))
-    out = {"wall_per_physical_s": wall / physical, "breakdown_s_per_s": parts, "lattice": lattice,
-           "dx_m": physics.units.dx, "cells": cells, "grid": list(physics.solver.shape),
-           "markers": physics.ib.n, "lbm_substeps": physics.substeps, "control_steps": steps,
-           "lbm_mlups": cells * physics.substeps * round(physical / physics.physics_dt)
-           / max(physics.timing["lbm"], 1e-12) / 1e6}
+    return {"wall_per_physical_s": wall / physical, "breakdown_s_per_s": parts, "control_steps": steps,
+            "lbm_mlups": cells * physics.substeps * round(physical / physics.physics_dt)
+            / max(physics.timing["lbm"], 1e-12) / 1e6}
+
+
+def measure(preset: str, lattice: str, episodes: int = 3, seed: int = 0) -> dict:
+    env = gymnasium.make("FishFastStart-v0", sim="lbm", resolution=preset, lattice=lattice)
+    physics = env.unwrapped.physics
+    rng = np.random.default_rng(seed)
+    env.reset(seed=seed)
+    env.step(rng.uniform(-1, 1, 5).astype(np.float32))  # compile
+    runs = sorted((episode(env, rng, seed + k) for k in range(episodes)),
+                  key=lambda r: r["wall_per_physical_s"])
+    out = dict(runs[len(runs) // 2])  # the median episode
+    out.update(range_wall_per_physical_s=[runs[0]["wall_per_physical_s"], runs[-1]["wall_per_physical_s"]],
+               episodes=episodes, lattice=lattice, dx_m=physics.units.dx, grid=list(physics.solver.shape),
+               cells=int(np.prod(physics.solver.shape)), markers=physics.ib.n, lbm_substeps=physics.substeps)
     env.close()
     return out
 
@@ -60,15 +71,19 @@ def main(argv=None) -> int:
     parser.add_argument("--preset", action="append", choices=sorted(RESOLUTIONS),
                         help="preset to run (repeatable; default: cpu and fine)")
     parser.add_argument("--lattice", default="D3Q19", choices=("D3Q19", "D2Q9"))
+    parser.add_argument("--episodes", type=int, default=3, help="timed 1 s episodes (median reported)")
     parser.add_argument("--json", action="store_true", help="print one JSON object on the last line")
     args = parser.parse_args(argv)
+    if args.episodes < 1:
+        parser.error("--episodes must be >= 1")
     results = {}
     for preset in args.preset or ["cpu", "fine"]:
-        r = results[preset] = measure(preset, args.lattice)
+        r = results[preset] = measure(preset, args.lattice, args.episodes)
         parts = ", ".join(f"{k} {v:.3f}" for k, v in r["breakdown_s_per_s"].items())
         print(f"{preset:5s} {args.lattice} dx={r['dx_m']:g} m grid {r['grid']} ({r['cells']:,} cells, "
               f"{r['markers']} markers, {r['lbm_substeps']} LBM steps per 4 ms): "
-              f"{r['wall_per_physical_s']:.3f} s wall per physical s  [{parts}]  "
+              f"{r['wall_per_physical_s']:.3f} s wall per physical s (median of {r['episodes']}, range "
+              f"{r['range_wall_per_physical_s'][0]:.3f}-{r['range_wall_per_physical_s'][1]:.3f})  [{parts}]  "
               f"LBM {r['lbm_mlups']:.0f} MLUPS",
               flush=True)
     print(f"load average {os.getloadavg()[0]:.2f} (2-core machine: > 0.5 means other work shared the cores)")

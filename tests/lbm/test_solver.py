@@ -1,6 +1,8 @@
 """LBMSolver: streaming/collision against a numpy reference, conservation, boundaries, the IB contract,
 the divergence check and determinism (small grids; lattice units)."""
 
+import os
+
 import numpy as np
 import pytest
 
@@ -273,3 +275,16 @@ def test_bad_input_is_refused():
         LBMSolver((8, 8), lattice="D2Q9", collision="mrt")
     with pytest.raises(ValueError, match="shape"):
         LBMSolver((8, 8), lattice="D3Q19")
+
+
+@pytest.mark.skipif(not hasattr(os, "sched_getaffinity") or len(os.sched_getaffinity(0)) < 2,
+                    reason="thread pinning is Linux-only and needs two or more CPUs")
+def test_taichi_threads_are_pinned_to_distinct_cpus():
+    """runtime.init pins Taichi's threads round-robin (unpinned, both workers of a 2-core VM were seen
+    sharing one CPU): the threads pinned to one CPU cover at least two distinct CPUs."""
+    single = set()
+    for tid in os.listdir("/proc/self/task"):
+        cpus = os.sched_getaffinity(int(tid))
+        if len(cpus) == 1:
+            single |= cpus
+    assert len(single) >= 2

@@ -307,9 +307,8 @@ class Stepper:
     def _cell(self, f: ti.template(), fl: ti.template(), wall: ti.template(), ip: ti.template(),
               fp: ti.template(), p, b, r, xfaces: ti.template(), interior: ti.template()):
         """Update the L cells of block b, row r (rest coordinates); interior: the row touches no y/z face.
-        With xfaces,
-        the first lane of block 0 and the last of block nb - 1 take the x faces' rules, cell by cell;
-        without, x is treated as periodic (blocks that touch no x face)."""
+        With xfaces, the first lane of block 0 and the last of block nb - 1 take the x faces' rules, cell by
+        cell; without, x is treated as periodic (blocks that touch no x face)."""
         nb = ip[I_NB]
         pos = [b] + r
         g = [self._pull(f, wall, ip, p, i, True, pos, interior) for i in ti.static(range(self.lattice.q))]

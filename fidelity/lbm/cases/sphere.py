@@ -68,7 +68,7 @@ def extrapolate(resolutions, values) -> tuple[float, float]:
     return float(c3 - a * n3**-p), float(p)
 
 
-FULL_RESOLUTIONS, QUICK_RESOLUTION = (8, 12, 16), 6
+FULL_RESOLUTIONS, QUICK_RESOLUTION = (12, 16, 24), 6  # 24 cells/D: 10.6 M cells, ~15 min on 2 cores
 # Quick tolerance (6 cells/D, 7 D × 4 D × 4 D box): in that box C_D was +50 % at 6 cells/D, +28 % at 10,
 # +23 % at 16; about half of it is the small box (at 8 cells/D: 1.455 in 7x4x4 D, 1.282 in 10x6x6 D, 1.243
 # in 12x8x8 D), the rest the coarse grid (boundary layer δ ≈ D/√Re ≈ 0.6 cells) and the diffuse
@@ -79,7 +79,7 @@ QUICK_TOLERANCE = 0.6
 @register("sphere")
 def run(quick: bool, out: Path, re: float = 100, resolution: int | None = None, duration: float | None = None,
         u: float = 0.06, retraction: float = geometry.BREUGEM_RETRACTION) -> list[dict]:
-    """quick: 6 cells/D for 8 D/U in a 7 D × 4 D × 4 D box; full: 8, 12 and 16 cells/D for 10 D/U in
+    """quick: 6 cells/D for 8 D/U in a 7 D × 4 D × 4 D box; full: 12, 16 and 24 cells/D for 10 D/U in
     12 D × 8 D × 8 D (at 8 cells/D the 10 D/U mean is 0.3 % above the 12 D/U one)."""
     resolutions = [int(resolution)] if resolution else [QUICK_RESOLUTION] if quick else list(FULL_RESOLUTIONS)
     duration = float(duration or (8.0 if quick else 10.0))

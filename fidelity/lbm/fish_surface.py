@@ -56,6 +56,10 @@ class Profile:
     def at(self, s) -> tuple[np.ndarray, np.ndarray]:
         return np.interp(s, self.s, self.half_width), np.interp(s, self.s, self.half_height)
 
+    def link_of(self, s) -> np.ndarray:
+        """Index of the link that holds arc length s (m from the nose; the fin is on the last link)."""
+        return np.searchsorted(self.link_starts[1:], s, side="right")
+
 
 def _geom_vertices(model: mujoco.MjModel, geom: str) -> np.ndarray:
     """Mesh vertices of a geom in its body's frame (MuJoCo stores them in the mesh's inertial frame)."""
@@ -92,7 +96,7 @@ def profile_from_model(model: mujoco.MjModel) -> Profile:
 def link_heights(profile: Profile, n: int = 4000) -> np.ndarray:
     """Mean body height 2h(s) (m) over each link's share of the body (the fin excluded), (N_LINKS,)."""
     s = (np.arange(n) + 0.5) * profile.s[-1] / n
-    link = np.searchsorted(profile.link_starts[1:], s, side="right")
+    link = profile.link_of(s)
     count = np.maximum(np.bincount(link, None, N_LINKS), 1)
     return np.bincount(link, 2 * profile.at(s)[1], N_LINKS) / count
 
@@ -230,7 +234,7 @@ class FishSurface:
         prof = self.profile
         joints = prof.link_starts[1:]
         weights = np.zeros((len(s), N_LINKS))
-        weights[np.arange(len(s)), np.searchsorted(joints, s, side="right")] = 1.0
+        weights[np.arange(len(s)), prof.link_of(s)] = 1.0
         lengths = np.diff(np.append(prof.link_starts, prof.s[-1]))
         for j, (sj, wj) in enumerate(zip(joints, prof.at(joints)[0], strict=True)):
             b = min(max(blend * wj * math.radians(60), self.spacing), 0.5 * min(lengths[j], lengths[j + 1]))

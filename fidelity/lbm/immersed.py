@@ -148,10 +148,10 @@ class ImmersedBoundary:
                              f"the grid {self.shape}; keep markers at least {self.width / 2 + 1:g} cells "
                              "from the domain faces (the IB does not wrap across periodic faces)")
         if weights is not None:
-            w = np.asarray(weights, dtype=np.float32).reshape(-1)
+            w = np.array(weights, dtype=np.float32).reshape(-1)  # a copy: the caller may reuse its array
             if w.shape != (self.n,) or not np.all(w > 0):
                 raise ValueError(f"weights must be {self.n} positive marker volumes, got shape {w.shape}")
-            self._w32 = w.copy()
+            self._w32 = w
         self.positions, self.velocities = pos, vel
         self._pos32 = np.ascontiguousarray(pos, dtype=np.float32)   # read by the kernels (zero-copy on CPU)
         self._vel32 = np.ascontiguousarray(vel, dtype=np.float32)

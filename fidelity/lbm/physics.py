@@ -131,7 +131,7 @@ def strip_inertia(profile, per_length, n: int = 4000) -> StripInertia:
     fin = (s > profile.s[-1]) & (s <= tip)
     w, h = np.where(fin, 0.0, w), np.where(fin, np.interp(s, [root, tip], [span_root, span_tip]), h)
     mu = per_length(s, w, h) * (tip / n)
-    link = np.searchsorted(profile.link_starts[1:], s, side="right")
+    link = profile.link_of(s)
     mass = np.bincount(link, mu, N_LINKS)
     c = np.bincount(link, mu * s, N_LINKS) / np.maximum(mass, 1e-300)  # arc length from the nose (m)
     inertia = np.bincount(link, mu * (s - c[link]) ** 2, N_LINKS)
@@ -174,9 +174,8 @@ class LBMFishPhysics(FishBody):
         if self.dim == 3:  # fluid inside the skin: elliptical sections
             inside = strip_inertia(profile, lambda s, w, h: rho * math.pi * w * h)
         else:  # the 2-D section's area, per unit depth, times the link's height (FishSurface's depth)
-            depth, starts = link_heights(profile), profile.link_starts[1:]
-            inside = strip_inertia(profile, lambda s, w, h: rho * 2.0 * w
-                                   * depth[np.searchsorted(starts, s, side="right")])
+            depth = link_heights(profile)
+            inside = strip_inertia(profile, lambda s, w, h: rho * 2.0 * w * depth[profile.link_of(s)])
         self._inside, self._added = inside, added
         for i in range(N_LINKS):
             if added.mass[i] <= 0:

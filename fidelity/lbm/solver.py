@@ -135,12 +135,11 @@ class LBMSolver:
         self._f, self._fl, self._wall = store.f, store.fl, store.wall  # populations, force used, walls
         self.rho, self.vel = store.rho_buf, store.vel_buf  # pooled: at least `shape`, cells beyond unused
         self._stat = ti.ndarray(ti.f32, shape=(1,))
-        # integer parameters of the sweep, one array for steps and one for moment boxes: numpy arrays
-        # passed straight to the kernel (cheaper than re-uploading a Taichi ndarray when a box changes)
-        ip = np.zeros(st.N_IPARAMS, np.int32)
-        ip[: 1 + len(self.rest)] = (self.nb,) + self.rest
-        ip[st.I_N2] = self.rest[1] if dim == 3 else 1
-        self._ip = {"step": ip.copy(), "moments": ip.copy()}
+        # integer parameters (sizes, moments box, force box): a numpy array passed straight to the kernels
+        # (cheaper than re-uploading a Taichi ndarray when a box changes)
+        self._ip = np.zeros(st.N_IPARAMS, np.int32)
+        self._ip[: 1 + len(self.rest)] = (self.nb,) + self.rest
+        self._ip[st.I_N2] = self.rest[1] if dim == 3 else 1
         self._fp = ti.ndarray(ti.f32, shape=(st.N_FPARAMS,))
         fp = np.zeros(st.N_FPARAMS, np.float32)
         fp[[st.F_TAU, st.F_SMAG, st.F_SPONGE]] = (self.tau, st.smagorinsky_coefficient(self.smagorinsky),
@@ -161,11 +160,9 @@ class LBMSolver:
     def step(self, n: int = 1) -> None:
         """Advance n fused stream+collide steps with the current force field; checks divergence every
         `check_every` steps (raises LBMDivergenceError)."""
-        full = self._box(None)
-        fbox = self._gather()
-        self._set_params("step", full, fbox)
+        self._set_box(st.I_FLO, st.I_FHI, self._gather())
         for _ in range(int(n)):
-            self._stepper.sweep(self._f, self._fl, self._wall, self._ip["step"], self._fp, self._p)
+            self._stepper.sweep(self._f, self._fl, self._wall, self._ip, self._fp, self._p)
             self._p ^= 1
             self.steps += 1
             if self.check_every and self.steps % self.check_every == 0:
@@ -191,8 +188,8 @@ class LBMSolver:
         the populations the next step() will collide."""
         box = self._box((lo, hi))
         if all(h > low for low, h in zip(*box, strict=True)):
-            self._set_params("moments", box, (box[0], box[0]))
-            self._stepper.box_moments(self._f, self._wall, self.rho, self.vel, self._ip["moments"], self._p)
+            self._set_box(st.I_LO, st.I_HI, box)
+            self._stepper.box_moments(self._f, self._wall, self.rho, self.vel, self._ip, self._p)
 
     def initialize(self, rho: np.ndarray | float = 1.0, vel: np.ndarray | None = None) -> None:
         """Set every cell to the equilibrium of density rho (scalar or array of `shape`) and velocity vel
@@ -338,7 +335,6 @@ class LBMSolver:
     def _sizes(self) -> tuple[int, int]:
         return self.rest[0], self.rest[1] if self.dim == 3 else 1
 
-    def _set_params(self, mode: str, box, fbox) -> None:
-        ip = self._ip[mode]
-        for start, corner in zip((st.I_LO, st.I_HI, st.I_FLO, st.I_FHI), (*box, *fbox), strict=True):
-            ip[start: start + self.dim] = corner
+    def _set_box(self, lo_slot: int, hi_slot: int, box) -> None:
+        """Write box = (lo, hi) into the integer parameters at the given slots."""
+        self._ip[lo_slot: lo_slot + self.dim], self._ip[hi_slot: hi_slot + self.dim] = box

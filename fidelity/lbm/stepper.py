@@ -25,7 +25,8 @@ from fidelity.lbm import boundary as bc
 from fidelity.lbm.collision import collide
 from fidelity.lbm.lattice import dot_c, moments, velocity
 
-# integer parameters: nb, n1, n2, then four corners of 3 entries: sweep lo, sweep hi, force lo, force hi
+# integer parameters: nb, n1, n2, then four corners of 3 entries: the moments box (box_moments) lo, hi and
+# the force box (sweep: rows that read the force) lo, hi
 I_NB, I_N1, I_N2, I_LO, I_HI, I_FLO, I_FHI, N_IPARAMS = 0, 1, 2, 3, 6, 9, 12, 15
 # float parameters: tau, Smagorinsky coefficient 18 sqrt(2) C^2, sponge strength, body force (3)
 F_TAU, F_SMAG, F_SPONGE, F_BODY, N_FPARAMS = 0, 1, 2, 3, 6

@@ -28,9 +28,12 @@ def _select(rows, text):
     return chosen
 
 
-def _failures(rows):
-    return [f"{r['quantity']}: {r['measured']:.4g} (ref. {r['reference']:.4g})"
-            for r in rows if not r["passed"]]
+def _assert_passed(rows, *texts):
+    """Every row whose quantity contains one of `texts` (each must match a row) passed."""
+    chosen = [r for text in texts for r in _select(rows, text)]
+    failed = [f"{r['quantity']}: {r['measured']:.4g} (ref. {r['reference']:.4g})"
+              for r in chosen if not r["passed"]]
+    assert not failed, failed
 
 
 def _history(path):
@@ -81,48 +84,43 @@ def test_towed_drag_is_positive_and_recorded(towed):
 
 def test_towed_drag_falls_with_refinement_2d(towed):
     rows, _ = towed
-    trend = _select(rows, "drag dx=0.02 -> 0.01 (D2Q9)")
-    assert not _failures(trend), _failures(trend)
+    _assert_passed(rows, "drag dx=0.02 -> 0.01 (D2Q9)")
 
 
 @pytest.mark.xfail(strict=True, reason="under-resolved: at writing, quick drag 0.53 N (D3Q19 dx=0.02), "
                    "0.50 N and 0.36 N (D2Q9 dx=0.02, 0.01, per-link heights) vs 0.025 N on the friction line")
 def test_towed_drag_within_factor_3_of_friction_line(towed):
     rows, _ = towed
-    assert not _failures(_select(rows, "C_D(wetted)")), _failures(rows)
+    _assert_passed(rows, "C_D(wetted)")
 
 
 def test_free_decay_slows_without_growing_oscillation(decay):
     rows, _ = decay
-    checked = _select(rows, "speed(") + _select(rows, "max |joint|")
-    assert not _failures(checked), _failures(checked)
+    _assert_passed(rows, "speed(", "max |joint|")
 
 
 @pytest.mark.xfail(strict=True, reason="at writing the speed rises by up to 4e-4 m/s at some control steps "
                    "(ringing after the impulsive start; full runs: up to 0.015 m/s at dx = 0.01)")
 def test_free_decay_speed_monotonic(decay):
     rows, _ = decay
-    rise = _select(rows, "largest speed rise")
-    assert not _failures(rise), _failures(rise)
+    _assert_passed(rows, "largest speed rise")
 
 
 def test_gait_swims_forward_in_3d(gait):
     rows, out = gait
-    forward = _select(rows, "forward speed (BL/s) D3Q19")
-    assert not _failures(forward), _failures(forward)
+    _assert_passed(rows, "forward speed (BL/s) D3Q19")
     names, data = _history(out / "fish_gait_mujoco.csv")
     assert names == ["t_s", "com_x", "com_y", "heading"] and np.all(np.isfinite(data))
 
 
 def test_gait_swims_forward_in_2d_at_two_resolutions(gait):
     rows, _ = gait
-    assert not _failures(_select(rows, "D2Q9")), _failures(rows)
+    _assert_passed(rows, "D2Q9")
 
 
 def test_cstart_turns_and_moves_the_centre_of_mass(cstart):
     rows, out = cstart
-    moved = _select(rows, "heading change") + _select(rows, "CoM displacement")
-    assert not _failures(moved), _failures(moved)
+    _assert_passed(rows, "heading change", "CoM displacement")
     names, data = _history(out / "fish_momentum_D3Q19_dx0.02.csv")
     assert names[:5] == ["t_s", "body_px", "body_py", "fluid_px", "fluid_py"]
     assert math.isclose(data[-1, 0], 1.0, abs_tol=1e-9) and np.all(np.isfinite(data))
@@ -130,8 +128,7 @@ def test_cstart_turns_and_moves_the_centre_of_mass(cstart):
 
 def test_cstart_conserves_momentum_over_the_episode(cstart):
     rows, _ = cstart
-    balance = _select(rows, "over the episode")
-    assert not _failures(balance), _failures(balance)
+    _assert_passed(rows, "over the episode")
 
 
 @pytest.mark.xfail(strict=True, reason="during the C-start the imbalance peaks at 46 % of the peak body "
@@ -139,5 +136,4 @@ def test_cstart_conserves_momentum_over_the_episode(cstart):
                    "M_a (v_n - v_n-1) is in transit; it telescopes away by the episode's end")
 def test_cstart_momentum_balance_at_every_step(cstart):
     rows, _ = cstart
-    balance = _select(rows, "max |dp_body")
-    assert not _failures(balance), _failures(balance)
+    _assert_passed(rows, "max |dp_body")

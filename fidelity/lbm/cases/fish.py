@@ -39,9 +39,10 @@ from fidelity.lbm import runtime
 from fidelity.lbm.cases import register, row
 from fidelity.lbm.cases.ib_flow import write_history
 from fidelity.lbm.fish_surface import FishSurface
+from fidelity.lbm.physics import LBMConfig, LBMFishPhysics
 from fidelity.mujoco_fluid import MujocoFishPhysics
 
-NU, RHO = 1.0e-6, 1000.0  # water, as LBMConfig's defaults
+NU, RHO = LBMConfig.nu, LBMConfig.rho  # water: the coupled fish's defaults (m^2/s, kg/m^3)
 FRICTION_FACTOR = 3.0  # towed C_D(wetted) within this factor of the friction line
 JOINT_TINY_DEG = 0.1  # free decay: joints must stay below this (deg)
 MOMENTUM_TOL = 0.02  # of the peak body momentum
@@ -68,8 +69,6 @@ def _physics(lattice: str, dx: float, **options):
     physics step; `drive` holds targets for CONTROL_DT) on the Taichi backend in use (validate's --arch).
     One instance per configuration is kept for the process and reset by the caller: Taichi compiles the
     solver's kernels per instance, seconds each."""
-    from fidelity.lbm.physics import LBMFishPhysics
-
     key = (lattice, float(dx), tuple(sorted(options.items())))
     if key not in _SHARED:
         _SHARED[key] = LBMFishPhysics("cpu", lattice=lattice, dx=dx, control_dt=PHYSICS_DT,

@@ -317,6 +317,16 @@ class LBMFishPhysics(FishBody):
             wrench[:, 5] += strip.inertia * (spin - prev_spin) / self.physics_dt
         return wrench, (vel, spin)
 
+    def added_mass_in_transit(self) -> np.ndarray:
+        """Momentum (3,) kg m/s held by the added masses M_a that their compensation has not returned yet:
+        M_a (v_now - v at the start of the last physics step), v the added strips' centroid velocities
+        (zero before the first step). The compensation lags one step (module doc), so the body's physical
+        momentum change equals the fluid's wrench impulse minus this."""
+        if self._prev_motion is None:
+            return np.zeros(3)
+        _, vel = self.link_points(self._added.centroid)
+        return self._added.mass @ (vel - self._prev_motion[0])
+
     def fluid_momentum(self) -> np.ndarray:
         """Momentum (3,) kg m/s of all the fluid in the window (3-D; for 2-D, per m of depth, (2,))."""
         u = self.units

@@ -48,6 +48,11 @@ def towed(tmp_path_factory):
 
 
 @pytest.fixture(scope="module")
+def towed_viscous(tmp_path_factory):
+    return _run(fish.towed_viscous, tmp_path_factory)
+
+
+@pytest.fixture(scope="module")
 def decay(tmp_path_factory):
     return _run(fish.free_decay, tmp_path_factory)
 
@@ -94,16 +99,26 @@ def test_towed_drag_within_factor_3_of_friction_line(towed):
     _assert_passed(rows, "C_D(wetted)")
 
 
+def test_viscous_tow_drag_falls_with_refinement_2d(towed_viscous):
+    rows, out = towed_viscous
+    drags = _select(rows, "drag (N)")
+    assert len(drags) == 2 and all(r["measured"] > 0 and "nu = 0.0001" in r["note"] for r in drags), drags
+    _assert_passed(rows, "drag dx=0.02 -> 0.01 (D2Q9)")
+    assert (out / "fish_towed_viscous_D2Q9_dx0.01.csv").exists()
+
+
 def test_free_decay_slows_without_growing_oscillation(decay):
     rows, _ = decay
-    _assert_passed(rows, "speed(", "max |joint|")
+    _assert_passed(rows, "speed(", "max |joint|", "max |v_lateral|")
 
 
-@pytest.mark.xfail(strict=True, reason="at writing the speed rises by up to 4e-4 m/s at some control steps "
-                   "(ringing after the impulsive start; full runs: up to 0.015 m/s at dx = 0.01)")
-def test_free_decay_speed_monotonic(decay):
-    rows, _ = decay
+def test_free_decay_speed_falls_at_every_control_step(decay):
+    rows, out = decay
     _assert_passed(rows, "largest speed rise")
+    names, data = _history(out / "fish_free_decay_D3Q19_dx0.02.csv")
+    speed = data[:, names.index("speed")]
+    assert data[0, 0] == 0.0 and speed[0] == pytest.approx(0.3, abs=1e-3)  # t from the release, at U
+    assert np.all(np.diff(speed) < 0)
 
 
 def test_gait_swims_forward_in_3d(gait):
@@ -133,7 +148,7 @@ def test_cstart_conserves_momentum_over_the_episode(cstart):
 
 @pytest.mark.xfail(strict=True, reason="during the C-start the imbalance peaks at 46 % of the peak body "
                    "momentum (dx = 0.02): the added-mass compensation lags one physics step, so the momentum "
-                   "M_a (v_n - v_n-1) is in transit; it telescopes away by the episode's end")
+                   "M_a (v_n+1 - v_n) is in transit (counted, the balance closes: next test)")
 def test_cstart_momentum_balance_at_every_step(cstart):
     rows, _ = cstart
     _assert_passed(rows, "max |dp_body")

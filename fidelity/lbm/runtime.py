@@ -41,7 +41,10 @@ def init(arch: str = "cpu", threads: int | None = None, seed: int = 0, debug: bo
             raise RuntimeError(f"Taichi is already initialised with arch={_state['requested']!r}; "
                                f"cannot switch to {arch!r} in the same process (start a new one)")
         return _state["backend"]
-    target = {"cpu": ti.cpu, "auto": ti.gpu, "cuda": ti.cuda, "vulkan": ti.vulkan, "metal": ti.metal}[arch]
+    # "auto" tries CUDA, Vulkan, Metal, then falls back to the CPU; not Taichi's ti.gpu, whose list also
+    # probes OpenGL/GLES, and that probe segfaults on headless Mesa machines (this VM, Taichi 1.7.4)
+    target = {"cpu": ti.cpu, "auto": [ti.cuda, ti.vulkan, ti.metal], "cuda": ti.cuda, "vulkan": ti.vulkan,
+              "metal": ti.metal}[arch]
     kwargs = dict(arch=target, default_fp=ti.f32, default_ip=ti.i32, fast_math=True, random_seed=seed,
                   offline_cache=True, debug=debug, log_level=ti.WARN)
     if "TI_OFFLINE_CACHE_FILE_PATH" not in os.environ:  # Taichi reads the variable itself

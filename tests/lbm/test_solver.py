@@ -2,6 +2,8 @@
 the divergence check and determinism (small grids; lattice units)."""
 
 import os
+import subprocess
+import sys
 
 import numpy as np
 import pytest
@@ -288,3 +290,12 @@ def test_taichi_threads_are_pinned_to_distinct_cpus():
         if len(cpus) == 1:
             single |= cpus
     assert len(single) >= 2
+
+
+def test_auto_arch_falls_back_to_the_cpu_without_crashing():
+    """arch="auto" (the "gpu" preset) on a machine without a GPU backend runs on the CPU; Taichi's own
+    ti.gpu list probes OpenGL, which segfaulted on this headless VM."""
+    code = "from fidelity.lbm import runtime; print(runtime.init('auto'))"
+    done = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=120)
+    assert done.returncode == 0, done.stderr[-2000:]
+    assert done.stdout.split()[-1] in ("x64", "arm64", "cuda", "vulkan", "metal")

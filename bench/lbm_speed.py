@@ -16,7 +16,9 @@ limited to the body's box. Timings are medians over --repeats blocks of --steps 
 processes on a shared machine); the machine load is printed because the numbers move with it.
 Bytes per cell update: 2 Q 4 (read and write every population once, fp32); bandwidth fraction =
 MLUPS x bytes / measured copy bandwidth (numpy copy, single thread, and a Taichi parallel copy kernel;
-the larger is used).
+the larger is used). "taichi_inplace_gbs" times a parallel kernel that reads and writes the same array:
+without the write-allocate traffic of a copy it runs faster, the bound of an in-place (AA-pattern)
+streaming scheme; the "ceiling" figures are those bandwidths over the bytes per D3Q19 cell update.
 """
 
 import argparse
@@ -70,15 +72,24 @@ def copy_bandwidth(repeats: int) -> dict:
         for i in src:
             dst[i] = src[i]
 
-    copy()
-    ti.sync()
-    times = []
-    for _ in range(repeats):
-        t = time.perf_counter()
-        copy()
+    @ti.kernel
+    def scale_in_place():
+        for i in src:
+            src[i] = src[i] * 0.5
+
+    def rate(kernel) -> float:
+        kernel()
         ti.sync()
-        times.append(time.perf_counter() - t)
-    return {"numpy_copy_gbs": numpy_bw, "taichi_copy_gbs": 2 * a.nbytes / np.median(times) / 1e9}
+        times = []
+        for _ in range(repeats):
+            t = time.perf_counter()
+            kernel()
+            ti.sync()
+            times.append(time.perf_counter() - t)
+        return 2 * a.nbytes / np.median(times) / 1e9
+
+    return {"numpy_copy_gbs": numpy_bw, "taichi_copy_gbs": rate(copy),
+            "taichi_inplace_gbs": rate(scale_in_place)}
 
 
 def make_solver(lattice: str, shape: tuple, collision: str, smagorinsky):
@@ -157,6 +168,11 @@ def bench(args) -> dict:
             bytes_per_s = mlups * 1e6 * result[f"{name}_bytes_per_cell"]
             result[f"{name}_{prefix}bandwidth_fraction"] = bytes_per_s / (bw * 1e9)
     result["bandwidth_fraction"] = result["d3q19_bandwidth_fraction"]
+    # what these bandwidths allow a D3Q19 step: a two-lattice scheme (read one array, write another: a
+    # copy, write-allocate included) and an in-place one (AA pattern: reads and writes the same lines)
+    per_cell = result["d3q19_bytes_per_cell"]
+    result["d3q19_copy_ceiling_mlups"] = bw * 1e3 / per_cell
+    result["d3q19_inplace_ceiling_mlups"] = result["taichi_inplace_gbs"] * 1e3 / per_cell
     # launch overhead: a tiny grid where the kernel itself costs next to nothing
     tiny = make_solver("D2Q9", (8, 8), "bgk", None)
     result["step_launch_overhead_ms"] = median_time(tiny.step, 200, args.repeats)[0] * 1e3

@@ -190,12 +190,16 @@ def main(argv=None) -> int:
     if args.steps < 1 or args.repeats < 1:
         p.error("--steps and --repeats must be >= 1")
     runtime.init(args.arch, threads=args.threads)
-    result = bench(args)
+    report(bench(args), args.json)
+    return 0
+
+
+def report(result: dict, as_json: bool) -> None:
+    """One "name value" line per figure; with as_json, then the whole dict as one JSON line."""
     for k, v in result.items():
         print(f"{k:32s} {v:.4g}" if isinstance(v, float) else f"{k:32s} {v}")
-    if args.json:
+    if as_json:
         print(json.dumps(result))
-    return 0
 
 
 if __name__ == "__main__":

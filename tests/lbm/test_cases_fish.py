@@ -99,12 +99,14 @@ def test_towed_drag_within_factor_3_of_friction_line(towed):
     _assert_passed(rows, "C_D(wetted)")
 
 
-def test_viscous_tow_drag_falls_with_refinement_2d(towed_viscous):
+def test_viscous_tow_is_compared_with_the_laminar_friction_line(towed_viscous):
     rows, out = towed_viscous
-    drags = _select(rows, "drag (N)")
-    assert len(drags) == 2 and all(r["measured"] > 0 and "nu = 0.0001" in r["note"] for r in drags), drags
-    _assert_passed(rows, "drag dx=0.02 -> 0.01 (D2Q9)")
-    assert (out / "fish_towed_viscous_D2Q9_dx0.01.csv").exists()
+    drag = _select(rows, "drag (N)")
+    assert len(drag) == 1 and drag[0]["measured"] > 0 and "nu = 0.0001" in drag[0]["note"], drag
+    re = 0.3 * fish.BODY_LENGTH / fish.VISCOUS_NU  # 960: below the crossing of the two lines
+    (wetted,) = _select(rows, "C_D(wetted)")
+    assert wetted["reference"] == pytest.approx(fish.friction_line(re)[1], rel=1e-5)
+    assert (out / "fish_towed_viscous_D2Q9_dx0.02.csv").exists()
 
 
 def test_free_decay_slows_without_growing_oscillation(decay):

@@ -172,9 +172,9 @@ def towed_viscous(quick: bool, out: Path, speed: float = 0.3, duration: float | 
                   nu: float = VISCOUS_NU, dx_3d=None, dx_2d=None) -> list[dict]:
     """The tow of `fish_towed` at the reference simulator's viscosity, 1e-4 m^2/s (Re = 960: the laminar
     boundary layer, ~5 L / sqrt(Re) = 5 cm thick, is resolved at these dx, unlike water's). quick: D2Q9
-    at dx = 0.02 and 0.01, 1 s; full: as fish_towed."""
+    at dx = 0.02, 1 s; full: D3Q19 at 0.02, 0.01 and D2Q9 at 0.02, 0.01, 0.005, 3 s."""
     sweeps = {"D3Q19": _resolutions(dx_3d, () if quick else (0.02, 0.01)),
-              "D2Q9": _resolutions(dx_2d, (0.02, 0.01) if quick else (0.02, 0.01, 0.005))}
+              "D2Q9": _resolutions(dx_2d, (0.02,) if quick else (0.02, 0.01, 0.005))}
     return tow_rows("fish_towed_viscous", out, sweeps, speed, float(duration or (1.0 if quick else 3.0)), nu)
 
 

@@ -153,4 +153,11 @@ def test_cstart_conserves_momentum_over_the_episode(cstart):
                    "M_a (v_n+1 - v_n) is in transit (counted, the balance closes: next test)")
 def test_cstart_momentum_balance_at_every_step(cstart):
     rows, _ = cstart
-    _assert_passed(rows, "max |dp_body")
+    _assert_passed(rows, "max |dp_body + dp_fluid| /")
+
+
+def test_cstart_momentum_closes_with_the_added_mass_lag_counted(cstart):
+    rows, out = cstart
+    _assert_passed(rows, "M_a lag")
+    names, _ = _history(out / "fish_momentum_D3Q19_dx0.02.csv")
+    assert names[-2:] == ["lag_px", "lag_py"]

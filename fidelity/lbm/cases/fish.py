@@ -15,11 +15,11 @@
   control step to the next, the joint angles must not grow (second-half maximum <= first-half maximum,
   and below 0.1 deg), nor the lateral velocity and yaw rate unless they stay below 1 % of U and U / L
   (a discretization asymmetry makes the yaw rate drift linearly at ~1e-4 rad/s per s, which is no
-  oscillation). An impulsive start from still
-  water instead (tow_time = 0) radiates pressure waves in the weakly compressible lattice fluid, which
-  ring between the free-slip floor and top (measured: rises of 0.4 mm/s at dx = 0.02, 15 mm/s at 0.01).
-  Reference for the final speed: coasting against the friction line, m dv/dt = -1/2 rho v^2 A_wet
-  C_f(v) (closed form; the axial added mass, a few % of m, is neglected).
+  oscillation). An impulsive start from still water instead (tow_time = 0) radiates pressure waves in
+  the weakly compressible lattice fluid, which ring between the free-slip floor and top (measured:
+  rises of 0.4 mm/s at dx = 0.02, 15 mm/s at 0.01). Reference for the final speed: coasting against the
+  friction line, m dv/dt = -1/2 rho v^2 A_wet C_f(v) (closed form; the axial added mass, a few % of m,
+  is neglected).
 - `fish_gait`: travelling wave, joint i target A_i sin(2 pi f t - i phi); forward speed (BL/s) over the
   last second: CoM displacement along the mean heading of that second. Pass: speed > 0 in each run;
   two resolutions of a lattice agree within 30 %. Reference: the MuJoCo fidelity, same gait.

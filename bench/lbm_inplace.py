@@ -1,6 +1,6 @@
 """What in-place (AA-pattern) streaming would give on this machine: a prototype against the solver's sweep.
 
-    python bench/lbm_inplace.py [--rounds 3] [--json]
+    python bench/lbm_inplace.py [--shape 128 96 32] [--rounds 3] [--json]
 
 The solver's sweep reads the populations from one array and writes them to another, so its stores first
 read their cache lines (write-allocate): it moves 1.5x the 152 B per D3Q19 cell update, and
@@ -8,9 +8,9 @@ bench/lbm_speed.py measures it at the copy bandwidth. The AA pattern keeps one a
 population's memory once per step: even steps read a cell's own slots and write the post-collision
 populations back swapped (slot opp(i)); odd steps pull slot opp(k) from x - c_k and push the result to
 slot i of x + c_i. This prototype does it on the lane layout of stepper.py for a fully periodic D3Q19
-box (128 x 96 x 32) only, with the collision operators of collision.py; the solver does not use it (every
-boundary rule would need a version for each parity). It first checks that two AA steps give the
-solver's populations (to fp32 round-off), then times both, alternating, for BGK and for the production
+box only (default 128 x 96 x 32), with the collision operators of collision.py; the solver does not use
+it (every boundary rule would need a version for each parity). It first checks that two AA steps give
+the solver's populations (to fp32 round-off), then times both, alternating, for BGK and for the production
 operator (regularized + Smagorinsky C = 0.1). Lattice units; medians over `--rounds` alternations.
 """
 
@@ -28,7 +28,7 @@ from lbm_speed import make_solver, report  # noqa: E402  (puts the repository on
 
 from fidelity.lbm import runtime  # noqa: E402
 
-SHAPE, LANES, PAD = (128, 96, 32), 8, 64
+SHAPE, LANES, PAD = (128, 96, 32), 8, 64  # default box (cells), lanes per vector, padding vectors
 MAX_DIFF = 1e-6  # largest |difference| of the shifted populations after two steps (fp32 round-off: 5e-9)
 OPERATORS = {"bgk": ("bgk", None), "production": ("regularized", 0.1)}
 
@@ -138,15 +138,15 @@ def mlups(step, cells: int, steps: int) -> float:
     return cells * steps / (time.perf_counter() - t0) / 1e6
 
 
-def run(rounds: int, steps: int) -> dict:
+def run(shape: tuple, rounds: int, steps: int) -> dict:
     from fidelity.lbm.stepper import smagorinsky_coefficient
 
-    result = {"load_average_1min": os.getloadavg()[0], "shape": list(SHAPE)}
-    cells = int(np.prod(SHAPE))
+    result = {"load_average_1min": os.getloadavg()[0], "shape": list(shape)}
+    cells = int(np.prod(shape))
     for name, (op, smag) in OPERATORS.items():
-        solver = make_solver("D3Q19", SHAPE, op, smag)
+        solver = make_solver("D3Q19", shape, op, smag)
         lat = solver.lattice
-        f, even, odd = build(lat, op, smag is not None, SHAPE)
+        f, even, odd = build(lat, op, smag is not None, shape)
         tau, coef = float(solver.tau), smagorinsky_coefficient(smag or 0.0)
         shifted = lat.w.reshape(-1, 1, 1, 1)
         f.from_numpy(to_lanes(pulled(lat, solver.populations() - shifted)))
@@ -154,7 +154,7 @@ def run(rounds: int, steps: int) -> dict:
         even(tau, coef)
         odd(tau, coef)
         reference = pulled(lat, solver.populations() - shifted)
-        result[f"{name}_max_abs_diff"] = float(np.abs(from_lanes(f.to_numpy(), SHAPE) - reference).max())
+        result[f"{name}_max_abs_diff"] = float(np.abs(from_lanes(f.to_numpy(), shape) - reference).max())
 
         def aa(k, even=even, odd=odd, tau=tau, coef=coef):
             for _ in range(k // 2):
@@ -170,14 +170,18 @@ def run(rounds: int, steps: int) -> dict:
 
 def main(argv=None) -> int:
     p = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    p.add_argument("--shape", type=int, nargs=3, default=SHAPE, metavar=("NX", "NY", "NZ"),
+                   help="periodic box in cells (NX a multiple of 8; default 128 96 32, as lbm_speed.py)")
     p.add_argument("--rounds", type=int, default=3, help="alternations of the two schemes (median reported)")
     p.add_argument("--steps", type=int, default=40, help="steps per timed block (even)")
     p.add_argument("--json", action="store_true", help="print one JSON object on the last line")
     args = p.parse_args(argv)
     if args.rounds < 1 or args.steps < 2 or args.steps % 2:
         p.error("--rounds must be >= 1 and --steps an even number >= 2")
+    if args.shape[0] % LANES or min(args.shape) < 3:
+        p.error(f"--shape: NX must be a multiple of {LANES} and every size >= 3, got {args.shape}")
     runtime.init("cpu")
-    result = run(args.rounds, args.steps)
+    result = run(tuple(args.shape), args.rounds, args.steps)
     report(result, args.json)
     wrong = [name for name in OPERATORS if result[f"{name}_max_abs_diff"] > MAX_DIFF]
     if wrong:

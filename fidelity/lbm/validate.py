@@ -44,10 +44,12 @@ def _parse_sets(items: list[str]) -> dict:
 
 
 def markdown_table(rows: list[dict]) -> str:
+    """The rows as a Markdown table; a "|" inside a quantity (|dp|, max |joint|) is escaped."""
     lines = ["| case | quantity | reference | measured | rel. error | pass |", "|---|---|---|---|---|---|"]
     for r in rows:
         mark = "yes" if r["passed"] else "**NO**"
-        lines.append(f"| {r['case']} | {r['quantity']} | {r['reference']:.6g} | {r['measured']:.6g} "
+        quantity = r["quantity"].replace("|", "\\|")
+        lines.append(f"| {r['case']} | {quantity} | {r['reference']:.6g} | {r['measured']:.6g} "
                      f"| {r['rel_error']:.3%} | {mark} |")
     return "\n".join(lines)
 

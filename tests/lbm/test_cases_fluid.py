@@ -4,7 +4,8 @@ grids with tolerances scaled to their resolution)."""
 import pytest
 
 from fidelity.lbm import runtime
-from fidelity.lbm.cases import load_all
+from fidelity.lbm.cases import load_all, row
+from fidelity.lbm.validate import markdown_table
 
 runtime.init("cpu")
 CASES = load_all()
@@ -17,3 +18,10 @@ def test_quick_case_passes(name, tmp_path):
     for r in rows:
         assert set(r) >= {"case", "quantity", "reference", "measured", "rel_error", "passed"}
         assert r["passed"], f"{r['quantity']}: measured {r['measured']:.6g}, reference {r['reference']:.6g}"
+
+
+def test_markdown_table_escapes_pipes_in_quantities():
+    quantity = "max |dp_body + dp_fluid| / peak |p_body|"
+    table = markdown_table([row("fish_momentum", quantity, 0.0, 0.5, tol=0.02)])
+    line = table.splitlines()[-1]
+    assert line.replace("\\|", "").count("|") == 7 and "**NO**" in line

@@ -27,6 +27,7 @@ sys.path.insert(0, str(Path(__file__).resolve().parent))
 from lbm_speed import make_solver, report  # noqa: E402  (puts the repository on sys.path)
 
 from fidelity.lbm import runtime  # noqa: E402
+from fidelity.lbm.solver import from_lanes, to_lanes  # noqa: E402
 
 SHAPE, LANES, PAD = (128, 96, 32), 8, 64  # default box (cells), lanes per vector, padding vectors
 MAX_DIFF = 1e-6  # largest |difference| of the shifted populations after two steps (fp32 round-off: 5e-9)
@@ -111,22 +112,6 @@ def pulled(lattice, post: np.ndarray) -> np.ndarray:
     return np.stack([np.roll(post[i], shift=tuple(lattice.c[i]), axis=(0, 1, 2)) for i in range(lattice.q)])
 
 
-def to_lanes(g: np.ndarray) -> np.ndarray:
-    """(Q, nx, ny, nz) -> (Q, nb * ny * nz + PAD, LANES), x = lane * nb + block."""
-    q, nx, ny, nz = g.shape
-    nb = nx // LANES
-    out = np.zeros((q, nb * ny * nz + PAD, LANES), np.float32)
-    out[:, : nb * ny * nz] = g.reshape(q, LANES, nb, ny, nz).transpose(0, 2, 3, 4, 1).reshape(q, -1, LANES)
-    return out
-
-
-def from_lanes(a: np.ndarray, shape: tuple) -> np.ndarray:
-    """Inverse of to_lanes: (Q, nb * ny * nz + PAD, LANES) -> (Q, nx, ny, nz)."""
-    nx, ny, nz = shape
-    nb, q = nx // LANES, a.shape[0]
-    return a[:, : nb * ny * nz].reshape(q, nb, ny, nz, LANES).transpose(0, 4, 1, 2, 3).reshape((q,) + shape)
-
-
 def mlups(step, cells: int, steps: int) -> float:
     import taichi as ti
 
@@ -149,12 +134,15 @@ def run(shape: tuple, rounds: int, steps: int) -> dict:
         f, even, odd = build(lat, op, smag is not None, shape)
         tau, coef = float(solver.tau), smagorinsky_coefficient(smag or 0.0)
         shifted = lat.w.reshape(-1, 1, 1, 1)
-        f.from_numpy(to_lanes(pulled(lat, solver.populations() - shifted)))
+        start = np.zeros((lat.q, f.shape[1], LANES), np.float32)
+        start[:, : solver.ncb] = to_lanes(pulled(lat, solver.populations() - shifted), LANES)
+        f.from_numpy(start)
         solver.step(2)
         even(tau, coef)
         odd(tau, coef)
         reference = pulled(lat, solver.populations() - shifted)
-        result[f"{name}_max_abs_diff"] = float(np.abs(from_lanes(f.to_numpy(), shape) - reference).max())
+        got = from_lanes(f.to_numpy()[:, : solver.ncb], shape)
+        result[f"{name}_max_abs_diff"] = float(np.abs(got - reference).max())
 
         def aa(k, even=even, odd=odd, tau=tau, coef=coef):
             for _ in range(k // 2):

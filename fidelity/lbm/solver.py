@@ -30,6 +30,20 @@ class LBMDivergenceError(RuntimeError):
     """The flow became non-finite or ran away (|u| above the solver's max_velocity)."""
 
 
+def to_lanes(a: np.ndarray, lanes: int) -> np.ndarray:
+    """(C, nx, *rest) natural layout -> (C, nb * prod(rest), lanes) lane layout: lane l of block b holds
+    x = l * nb + b, nb = nx / lanes (stepper.py)."""
+    c, nx, rest = a.shape[0], a.shape[1], a.shape[2:]
+    return np.moveaxis(a.reshape((c, lanes, nx // lanes) + rest), 1, -1).reshape(c, -1, lanes)
+
+
+def from_lanes(a: np.ndarray, shape: tuple) -> np.ndarray:
+    """Inverse of `to_lanes`: (C, nb * prod(rest), lanes) -> (C, *shape)."""
+    c, lanes = a.shape[0], a.shape[-1]
+    blocks = a.reshape((c, shape[0] // lanes) + tuple(shape[1:]) + (lanes,))
+    return np.moveaxis(blocks, -1, 1).reshape((c,) + tuple(shape))
+
+
 def _lane_count(nx: int, lanes: int | None) -> int:
     if lanes is not None:
         if lanes < 1 or nx % lanes:
@@ -202,10 +216,7 @@ class LBMSolver:
 
     def populations(self) -> np.ndarray:
         """The populations the next step streams (post-collision), unshifted, float64 (Q, *shape)."""
-        q = self.lattice.q
-        g = self._f.to_numpy()[self._p, :, : self.ncb].astype(np.float64)
-        g = g.reshape((q, self.nb) + self.rest + (self.L,))
-        g = np.moveaxis(g, -1, 1).reshape((q,) + self.shape)
+        g = from_lanes(self._f.to_numpy()[self._p, :, : self.ncb].astype(np.float64), self.shape)
         return g + self.lattice.w.reshape((-1,) + (1,) * self.dim)
 
     def set_populations(self, f: np.ndarray) -> None:
@@ -214,10 +225,8 @@ class LBMSolver:
         f = np.asarray(f, dtype=np.float64)
         if f.shape != (q,) + self.shape:
             raise ValueError(f"populations must have shape {(q,) + self.shape}, got {f.shape}")
-        g = f - self.lattice.w.reshape((-1,) + (1,) * self.dim)
-        g = np.moveaxis(g.reshape((q, self.L, self.nb) + self.rest), 1, -1).reshape(q, self.ncb, self.L)
         full = np.zeros((2, q, self._f.shape[2], self.L), dtype=np.float32)
-        full[:, :, : self.ncb] = g
+        full[:, :, : self.ncb] = to_lanes(f - self.lattice.w.reshape((-1,) + (1,) * self.dim), self.L)
         self._f.from_numpy(full)
 
     def density(self) -> np.ndarray:
@@ -234,9 +243,8 @@ class LBMSolver:
     def last_force(self) -> np.ndarray:
         """The force density the last step applied (force field inside force_box + body force),
         float64 (shape + (dim,))."""
-        fl = self._fl.to_numpy()[:, : self.ncb].astype(np.float64)
-        fl = fl.reshape((self.dim, self.nb) + self.rest + (self.L,))
-        force = np.moveaxis(np.moveaxis(fl, -1, 1).reshape((self.dim,) + self.shape), 0, -1)
+        fl = from_lanes(self._fl.to_numpy()[:, : self.ncb].astype(np.float64), self.shape)
+        force = np.moveaxis(fl, 0, -1)
         return force + np.asarray(self.body_force or (0.0,) * self.dim)
 
     def vorticity(self) -> np.ndarray:

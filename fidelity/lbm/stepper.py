@@ -333,7 +333,7 @@ class Stepper:
                 self._collide_store(f, ip, fp, p, b, r, g, drho, j, [])
 
     @ti.func
-    def _row(self, ip: ti.template(), u, lo: ti.template(), mz):
+    def _row(self, u, lo: ti.template(), mz):
         """(y, z) of row u (< my * mz) of the box of rows [lo, n1 - lo) x [lo, n2 - lo), mz = its z size."""
         return lo + u // mz, lo + u % mz
 
@@ -376,14 +376,14 @@ class Stepper:
         inner = ti.max(nb - 2 * b0, 0)  # blocks away from the x faces
         if ti.static(part == "all"):
             for t in range(nb * ny * nz):
-                y, z = self._row(ip, t % (ny * nz), 0, nz)
+                y, z = self._row(t % (ny * nz), 0, nz)
                 self._update(f, fl, wall, ip, fp, p, t // (ny * nz), y, z, False, False)
         elif ti.static(part == "interior"):
             my, mz = ti.max(ny - 2, 0), nz
             if ti.static(self.dim == 3):
                 mz = ti.max(nz - 2, 0)
             for t in range(inner * my * mz):
-                y, z = self._row(ip, t % (my * mz), 1, mz)
+                y, z = self._row(t % (my * mz), 1, mz)
                 self._update(f, fl, wall, ip, fp, p, b0 + t // (my * mz), y, z, False, True)
         else:
             shell = self._shell_rows(ip)
@@ -394,7 +394,7 @@ class Stepper:
                 b, y, z = 0, 0, 0
                 if t < edges * ny * nz:
                     b = (t // (ny * nz)) * (nb - 1)
-                    y, z = self._row(ip, t % (ny * nz), 0, nz)
+                    y, z = self._row(t % (ny * nz), 0, nz)
                 else:
                     u = t - edges * ny * nz
                     b = b0 + u // shell

@@ -2,7 +2,8 @@
 
 Everything here is in lattice units (dx = dt = 1, reference density 1); see units.py for SI conversion.
 Natural indexing (x, y[, z]) is used for every public field and array: cell (i, j[, k]) sits at
-coordinate (i, j[, k]). The populations live in the lane layout described in stepper.py; a solver's
+coordinate (i, j[, k]). The populations live in the lane layout described in stepper.py, streamed in
+place (AA pattern) where the faces allow it, else between two lattices (`streaming`); a solver's
 internal fields come from a pool (storage.py), so a new solver of a configuration already compiled
 (any grid size that fits, any tau or C) reuses the kernels of a garbage-collected one.
 
@@ -23,8 +24,6 @@ from fidelity.lbm import stepper as st
 from fidelity.lbm.collision import check_operator
 from fidelity.lbm.lattice import get_lattice
 
-_PAD = 3  # vectors of padding per direction (breaks 4 KiB aliasing of the direction streams)
-
 
 class LBMDivergenceError(RuntimeError):
     """The flow became non-finite or ran away (|u| above the solver's max_velocity)."""
@@ -42,6 +41,16 @@ def from_lanes(a: np.ndarray, shape: tuple) -> np.ndarray:
     c, lanes = a.shape[0], a.shape[-1]
     blocks = a.reshape((c, shape[0] // lanes) + tuple(shape[1:]) + (lanes,))
     return np.moveaxis(blocks, -1, 1).reshape((c,) + tuple(shape))
+
+
+def _inplace(streaming: str, faces: list) -> bool:
+    """Whether to stream in place for the `streaming` option ("auto", "inplace", "two_lattice")."""
+    if streaming not in ("auto", "inplace", "two_lattice"):
+        raise ValueError(f"unknown streaming {streaming!r}; use 'auto', 'inplace' or 'two_lattice'")
+    if streaming == "inplace" and not st.supports_inplace(faces):
+        raise ValueError("streaming='inplace' needs periodic or far-field x faces and no outflow face; use "
+                         "streaming='auto' or 'two_lattice' for these boundaries")
+    return streaming != "two_lattice" and st.supports_inplace(faces)
 
 
 def _lane_count(nx: int, lanes: int | None) -> int:
@@ -70,29 +79,6 @@ def _gather_force(force: ti.template(), fl: ti.template(), nb: ti.i32, n1: ti.i3
                 fl[a, j][I[0] // nb] = v[a]
 
 
-@ti.kernel
-def _shift_populations(f: ti.template(), dim: ti.template(), q: ti.template(), src: ti.i32, nb: ti.i32,
-                       n1: ti.i32, n2: ti.i32, shape: ti.types.ndarray(), offset: ti.types.ndarray(),
-                       g_ambient: ti.types.ndarray()):
-    """f[1 - src] at natural cell I <- f[src] at I + offset, or the ambient g where I + offset is outside."""
-    for I in ti.grouped(ti.ndrange(*[(0, shape[a]) for a in ti.static(range(dim))])):
-        S = I
-        inside = True
-        for a in ti.static(range(dim)):
-            S[a] = I[a] + offset[a]
-            inside = inside and 0 <= S[a] < shape[a]
-        jd = (I[0] % nb) * n1 + I[1]
-        js = (S[0] % nb) * n1 + S[1]
-        if ti.static(dim == 3):
-            jd = jd * n2 + I[2]
-            js = js * n2 + S[2]
-        for i in ti.static(range(q)):
-            v = g_ambient[i]
-            if inside:
-                v = f[src, i, js][S[0] // nb]
-            f[1 - src, i, jd][I[0] // nb] = v
-
-
 class LBMSolver:
     """Lattice-Boltzmann fluid in a box (lattice units).
 
@@ -102,7 +88,9 @@ class LBMSolver:
     boundaries: boundary.Boundaries (default: periodic everywhere); check_every: steps between divergence
     checks (0: never); body_force: constant force density added everywhere (e.g. a pressure gradient);
     max_velocity: |u| above which the flow counts as diverged; lanes: cells per vector (default 8, or the
-    largest of 4, 2, 1 dividing nx; keep nx a multiple of 8 for speed).
+    largest of 4, 2, 1 dividing nx; keep nx a multiple of 8 for speed); streaming: "inplace" (AA pattern,
+    one array: ~1.5x less memory traffic; needs periodic or far-field x faces and no outflow face),
+    "two_lattice", or "auto" (in place where the faces allow it). Both give the same flow to round-off.
     Attributes besides the contract fields: force_box ((lo, hi) box where `force` is read, default the
     whole domain, None: nowhere), tau, faces, steps.
     """
@@ -111,7 +99,7 @@ class LBMSolver:
                  collision: str = "regularized", smagorinsky: float | None = 0.1,
                  boundaries: bc.Boundaries | None = None, check_every: int = 100,
                  body_force: tuple[float, ...] | None = None, max_velocity: float = 0.5,
-                 lanes: int | None = None):
+                 lanes: int | None = None, streaming: str = "auto"):
         runtime.requested_arch()  # refuses a solver before runtime.init(arch)
         self.lattice = lat = get_lattice(lattice)
         self.dim = dim = lat.dim
@@ -135,14 +123,16 @@ class LBMSolver:
         self.body_force = None if body_force is None else tuple(float(v) for v in body_force)
         if self.body_force is not None and len(self.body_force) != dim:
             raise ValueError(f"body_force needs {dim} components, got {body_force}")
+        self.inplace = _inplace(streaming, self.faces)
         self.L = _lane_count(shape[0], lanes)
         self.nb = shape[0] // self.L
         self.rest = shape[1:]
         self.ncb = self.nb * int(np.prod(self.rest))
-        self.stride = self.ncb + _PAD
+        self.stride = storage.population_stride(shape, self.L)
+        self.nstore = self.stride - storage.PAD  # stored vectors per direction, ghosts included
         self._stepper = st.get_stepper(lat, self.L, self.collision, self.smagorinsky > 0, self.faces,
                                        self.boundaries.ambient_rho, tuple(self.boundaries.ambient_u),
-                                       self.body_force is not None)
+                                       self.body_force is not None, self.inplace)
 
         self.force = ti.Vector.field(dim, ti.f32, shape=shape)
         store = storage.acquire(self, self._stepper.key, self.L, lat.q, shape, self.stride)
@@ -160,11 +150,11 @@ class LBMSolver:
                                                   self.boundaries.sponge_strength)
         fp[st.F_BODY: st.F_BODY + dim] = self.body_force or (0.0,) * dim
         self._fp.from_numpy(fp)
-        self._g_ambient = None  # ambient populations (shifted g), set on the first shift()
         self._gathered = None  # force box currently copied into the lane-layout force array
         self.force_box = (tuple([0] * dim), shape)
         self.steps = 0
-        self._p = 0
+        self._p = 0  # array read by the next step
+        self._phase = st.STREAMED  # in place: phase of array p (stepper.py); two-lattice: always STREAMED
         for name, face in zip(bc.face_names(dim), self.faces, strict=True):
             if face.moving:
                 self.set_wall_velocity(name, face.velocity or (0.0,) * dim)
@@ -176,25 +166,26 @@ class LBMSolver:
         `check_every` steps (raises LBMDivergenceError)."""
         self._set_box(st.I_FLO, st.I_FHI, self._gather())
         for _ in range(int(n)):
-            self._stepper.sweep(self._f, self._fl, self._wall, self._ip, self._fp, self._p)
-            self._p ^= 1
+            self._stepper.sweep(self._f, self._fl, self._wall, self._ip, self._fp, self._p, self._phase)
+            if self.inplace:
+                self._phase ^= 1
+            else:
+                self._p ^= 1
             self.steps += 1
             if self.check_every and self.steps % self.check_every == 0:
                 self.check()
 
     def shift(self, offset) -> None:
         """Move the domain by whole cells: the cell at index I takes the populations of I + offset (so
-        the fluid appears to move by -offset); cells entering the box get the ambient equilibrium.
-        A moving window that follows a body moves by +offset cells in the world."""
+        the fluid appears to move by -offset); cells entering the box through a non-periodic face get the
+        ambient equilibrium, periodic axes roll. A moving window that follows a body moves by +offset
+        cells in the world."""
         off = np.asarray(offset, dtype=np.int32).reshape(-1)
         if off.size != self.dim:
             raise ValueError(f"offset needs {self.dim} whole-cell components, got {offset}")
         if not off.any():
             return
-        if self._g_ambient is None:
-            self._g_ambient = np.asarray(self._stepper.g_ambient, dtype=np.float32)
-        _shift_populations(self._f, self.dim, self.lattice.q, self._p, self.nb, *self._sizes(),
-                           np.asarray(self.shape, np.int32), off, self._g_ambient)
+        self._stepper.shift(self._f, self._ip, self._p, self._phase, off)
         self._p ^= 1
 
     def compute_unforced_moments(self, lo: tuple[int, ...], hi: tuple[int, ...]) -> None:
@@ -203,7 +194,7 @@ class LBMSolver:
         box = self._box((lo, hi))
         if all(h > low for low, h in zip(*box, strict=True)):
             self._set_box(st.I_LO, st.I_HI, box)
-            self._stepper.box_moments(self._f, self._wall, self.rho, self.vel, self._ip, self._p)
+            self._stepper.box_moments(self._f, self._wall, self.rho, self.vel, self._ip, self._p, self._phase)
 
     def initialize(self, rho: np.ndarray | float = 1.0, vel: np.ndarray | None = None) -> None:
         """Set every cell to the equilibrium of density rho (scalar or array of `shape`) and velocity vel
@@ -216,7 +207,15 @@ class LBMSolver:
 
     def populations(self) -> np.ndarray:
         """The populations the next step streams (post-collision), unshifted, float64 (Q, *shape)."""
-        g = from_lanes(self._f.to_numpy()[self._p, :, : self.ncb].astype(np.float64), self.shape)
+        stored = from_lanes(self._f.to_numpy()[self._p, :, : self.nstore].astype(np.float64),
+                            self.shape[:1] + tuple(n + 2 for n in self.rest))
+        inner = (slice(None),) + (slice(1, -1),) * (self.dim - 1)
+        if not self.inplace:
+            g = stored[(slice(None),) + inner]
+        elif self._phase == st.SWAPPED:  # post_k(x) in slot opp(k) of x
+            g = stored[(self.lattice.opposite,) + inner]
+        else:  # post_k(x) in slot k of x + c_k: the neighbour, the ghost beyond a wall, or wrapped
+            g = np.stack([self._located(stored[k], self.lattice.c[k]) for k in range(self.lattice.q)])
         return g + self.lattice.w.reshape((-1,) + (1,) * self.dim)
 
     def set_populations(self, f: np.ndarray) -> None:
@@ -225,8 +224,13 @@ class LBMSolver:
         f = np.asarray(f, dtype=np.float64)
         if f.shape != (q,) + self.shape:
             raise ValueError(f"populations must have shape {(q,) + self.shape}, got {f.shape}")
+        g = f - self.lattice.w.reshape((-1,) + (1,) * self.dim)
+        if self.inplace:
+            g, self._phase = g[self.lattice.opposite], st.SWAPPED
+        ghosted = np.zeros((q,) + self.shape[:1] + tuple(n + 2 for n in self.rest))
+        ghosted[(slice(None), slice(None)) + (slice(1, -1),) * (self.dim - 1)] = g
         full = np.zeros((2, q, self._f.shape[2], self.L), dtype=np.float32)
-        full[:, :, : self.ncb] = to_lanes(f - self.lattice.w.reshape((-1,) + (1,) * self.dim), self.L)
+        full[:, :, : self.nstore] = to_lanes(ghosted, self.L)
         self._f.from_numpy(full)
 
     def density(self) -> np.ndarray:
@@ -294,7 +298,7 @@ class LBMSolver:
         """Raise LBMDivergenceError naming the step, the cell and the largest velocity when the stored
         populations are non-finite, have rho <= 0, or |u| > max_velocity (one reduction kernel)."""
         self._stat.fill(0.0)
-        self._stepper.worst(self._f, self.ncb, self._p, self._stat)
+        self._stepper.worst(self._f, self._ip, self._p, self._stat)
         if self._stat[0] <= self.max_velocity**2:
             return
         f = self.populations()
@@ -303,6 +307,8 @@ class LBMSolver:
             u = np.einsum("qd,q...->...d", self.lattice.c.astype(np.float64), f) / rho[..., None]
             speed = np.sqrt((u * u).sum(axis=-1))
         bad = ~np.isfinite(speed) | ~(rho > 0)
+        if not bad.any() and speed.max() <= self.max_velocity:
+            return  # the in-place STREAMED phase keeps stale slots at the faces: a false alarm
         if bad.any():
             loc = tuple(int(v) for v in np.argwhere(bad)[0])
             what = f"non-finite or non-positive density/velocity (rho = {rho[loc]:.4g})"
@@ -339,6 +345,16 @@ class LBMSolver:
             _gather_force(self.force, self._fl, self.nb, *self._sizes(), boxes)
         self._gathered = box
         return box
+
+    def _located(self, stored: np.ndarray, c: np.ndarray) -> np.ndarray:
+        """(shape) values at x + c of one slot stored with ghosts (nx, ny + 2[, nz + 2]): x and periodic
+        axes wrap, the others reach into the ghosts."""
+        out = np.roll(stored, -int(c[0]), axis=0)
+        for a in range(1, self.dim):
+            n, face = self.shape[a], self.faces[2 * a]
+            take = np.arange(n) + int(c[a])
+            out = np.take(out, take % n + 1 if face.kind == "periodic" else take + 1, axis=a)
+        return out
 
     def _sizes(self) -> tuple[int, int]:
         return self.rest[0], self.rest[1] if self.dim == 3 else 1

@@ -11,10 +11,23 @@ Lane l of block b holds x = l * nb + b (nb = nx / L), so one loop iteration upda
 vector instructions and the periodic wrap in x is a lane rotation; j = (b * ny + y) * nz + z (3-D) or
 b * ny + y (2-D). The sweep is two flat parallel loops over (block, y[, z]): one over the cells that touch
 no face, one over the rest.
-Populations are stored shifted (g = f - w_i) and post-collision; a step pulls g from the neighbours with
-the boundary rules of boundary.py, collides, and writes the other parity. Faces normal to y/z are handled
-for whole vectors; the x faces touch only the first lane of block 0 and the last lane of block nb - 1,
-which are recomputed cell by cell ("point mode") with the same rules.
+Populations are stored shifted (g = f - w_i) and post-collision, with a ghost layer of one cell beyond
+each y/z face (x has none: it wraps in the lanes). Two streaming schemes share the pull and the boundary
+rules of boundary.py; `_read_post` / `_own_post` locate a post-collision population for either:
+
+- two-lattice: parity p holds post_k(x) in slot k of x; a step pulls from parity p, collides and writes
+  parity 1 - p (its stores first read their cache lines: 1.5x the traffic of the in-place scheme).
+- in place (AA pattern, one array): in the SWAPPED phase post_k(x) sits in slot opp(k) of x; a step from
+  it pulls from the neighbours and pushes post_i(x) to slot i of x + c_i, giving the STREAMED phase, where
+  slot k of x holds post_k(x - c_k) (populations pushed out through a wall wait in its ghost cells). A
+  step from STREAMED reads and writes only the cell's own slots (and the ghosts, for the wall rules) and
+  gives SWAPPED again. Each cell reads and writes the same memory locations, so the in-place update is
+  race-free; it needs x faces periodic or far-field (x has no ghosts: pushes out through an x face wrap
+  into slots the far-field rule ignores) and no outflow face (its rule reads all of the cell's own
+  populations, which STREAMED keeps in the neighbours' slots). `supports_inplace` says when.
+
+Faces normal to y/z are handled for whole vectors; the x faces touch only the first lane of block 0 and the
+last lane of block nb - 1, which are recomputed cell by cell ("point mode") with the same rules.
 """
 
 import math
@@ -30,6 +43,8 @@ from fidelity.lbm.lattice import dot_c, moments, velocity
 I_NB, I_N1, I_N2, I_LO, I_HI, I_FLO, I_FHI, N_IPARAMS = 0, 1, 2, 3, 6, 9, 12, 15
 # float parameters: tau, Smagorinsky coefficient 18 sqrt(2) C^2, sponge strength, body force (3)
 F_TAU, F_SMAG, F_SPONGE, F_BODY, N_FPARAMS = 0, 1, 2, 3, 6
+# storage phases of the in-place scheme (module doc); the two-lattice scheme always passes STREAMED
+STREAMED, SWAPPED = 0, 1
 
 
 def smagorinsky_coefficient(c: float) -> float:
@@ -37,16 +52,23 @@ def smagorinsky_coefficient(c: float) -> float:
     return 18.0 * math.sqrt(2.0) * c * c
 
 
+def supports_inplace(faces: list) -> bool:
+    """True when the in-place (AA) scheme can stream with these faces: x faces periodic or far-field, no
+    outflow face (module doc)."""
+    return faces[0].kind in ("periodic", "far_field") and all(f.kind != "outflow" for f in faces)
+
+
 _CACHE: dict = {}
 
 
 def get_stepper(lattice, lanes: int, collision: str, les: bool, faces: list, ambient_rho: float,
-                ambient_u: tuple, body_force: bool) -> "Stepper":
+                ambient_u: tuple, body_force: bool, inplace: bool) -> "Stepper":
     """The shared Stepper for this static configuration (created on first use)."""
     key = (lattice.name, lanes, collision, les, tuple((f.kind, f.moving, f.rho, f.sponge) for f in faces),
-           float(ambient_rho), tuple(float(v) for v in ambient_u[: lattice.dim]), body_force)
+           float(ambient_rho), tuple(float(v) for v in ambient_u[: lattice.dim]), body_force, inplace)
     if key not in _CACHE:
-        _CACHE[key] = Stepper(lattice, lanes, collision, les, faces, ambient_rho, ambient_u, body_force)
+        _CACHE[key] = Stepper(lattice, lanes, collision, les, faces, ambient_rho, ambient_u, body_force,
+                              inplace)
         _CACHE[key].key = key
     return _CACHE[key]
 
@@ -55,8 +77,12 @@ def get_stepper(lattice, lanes: int, collision: str, les: bool, faces: list, amb
 class Stepper:
     """Compiled kernels for one static configuration (see module doc)."""
 
-    def __init__(self, lattice, lanes, collision, les, faces, ambient_rho, ambient_u, body_force):
+    def __init__(self, lattice, lanes, collision, les, faces, ambient_rho, ambient_u, body_force, inplace):
+        if inplace and not supports_inplace(faces):
+            raise ValueError("in-place streaming needs periodic or far-field x faces and no outflow face")
+        self.inplace = inplace
         lat = self.lattice = lattice
+        self.opp = [int(o) for o in lattice.opposite]
         self.dim = dim = lat.dim
         self.L = lanes
         self.lane_ids = list(range(lanes))
@@ -70,6 +96,8 @@ class Stepper:
         amb = lat.equilibrium(ambient_rho, list(ambient_u[:dim]))
         self.g_ambient = [float(v) for v in amb - lat.w]
         self.tang = [[a for a in range(dim) if a != k // 2] for k in range(2 * dim)]
+        # ghost layers per axis that can hold populations (none in x, none along periodic axes)
+        self.ghosts = [int(a > 0 and faces[2 * a].kind != "periodic") for a in range(dim)]
         # static boundary tables per (direction, lane mode): candidate faces, free-slip ones, mirror subsets
         self.cands, self.slip, self.mirrors = {}, {}, {}
         for i in range(lat.q):
@@ -93,10 +121,29 @@ class Stepper:
 
     @ti.func
     def _idx(self, ip: ti.template(), b, r):
+        """Index of block b, row r (rest coordinates) in the force array."""
         j = b * ip[I_N1] + r[0]
         if ti.static(self.dim == 3):
             j = j * ip[I_N2] + r[1]
         return j
+
+    @ti.func
+    def _fidx(self, ip: ti.template(), b, r):
+        """Index of block b, row r in the populations, whose rest coordinates run from -1 to n (ghosts)."""
+        j = b * (ip[I_N1] + 2) + r[0] + 1
+        if ti.static(self.dim == 3):
+            j = j * (ip[I_N2] + 2) + r[1] + 1
+        return j
+
+    @ti.func
+    def _wrap(self, ip: ti.template(), s, a: ti.template(), always: ti.template()):
+        """Coordinate s (within one cell of the axis) wrapped onto axis a when it is periodic, or
+        `always` (x in point mode: x has no ghosts, a push out through an x face wraps in the lanes)."""
+        res = s
+        if ti.static(always or self.faces[2 * a].kind == "periodic"):
+            n = self._n(ip, a)
+            res = ti.select(s < 0, s + n, ti.select(s >= n, s - n, s))
+        return res
 
     @ti.func
     def _lane_x(self, ip: ti.template(), b):
@@ -140,37 +187,58 @@ class Stepper:
         return ti.Vector([v[(lane + shift) % self.L] for lane in ti.static(range(self.L))])
 
     @ti.func
-    def _load(self, f: ti.template(), ip: ti.template(), p, k, vec: ti.template(), cx: ti.template(), src):
-        """Population k at source `src`: natural coordinates in point mode; in lane mode src[0] is the
-        current block and the x shift -cx is applied as a block shift (lane rotation at the wrap)."""
+    def _read(self, f: ti.template(), ip: ti.template(), p, k, vec: ti.template(), cx: ti.template(), src):
+        """Stored slot k of array p at location `src`: natural coordinates in point mode; in lane mode
+        src[0] is the current block and the x shift -cx is applied as a block shift (lane rotation at the
+        wrap). Rest coordinates may be -1 or n (the ghosts)."""
         r = [src[a] for a in ti.static(range(1, self.dim))]
         nb = ip[I_NB]
         res = self._zero(vec)
         if ti.static(not vec):
             xs = src[0]
-            res = ti.Vector([f[p, k, self._idx(ip, xs % nb, r)][xs // nb]])
+            res = ti.Vector([f[p, k, self._fidx(ip, xs % nb, r)][xs // nb]])
         elif ti.static(cx == 0):
-            res = f[p, k, self._idx(ip, src[0], r)]
+            res = f[p, k, self._fidx(ip, src[0], r)]
         elif ti.static(cx == 1):  # source x - 1: previous block, or the last block rotated by one lane
             b = src[0]
-            v = f[p, k, self._idx(ip, ti.select(b > 0, b - 1, nb - 1), r)]
+            v = f[p, k, self._fidx(ip, ti.select(b > 0, b - 1, nb - 1), r)]
             res = ti.select(b > 0, v, self._rotate(v, -1))
         else:  # source x + 1: next block, or the first block rotated by one lane
             b = src[0]
-            v = f[p, k, self._idx(ip, ti.select(b < nb - 1, b + 1, 0), r)]
+            v = f[p, k, self._fidx(ip, ti.select(b < nb - 1, b + 1, 0), r)]
             res = ti.select(b < nb - 1, v, self._rotate(v, 1))
         return res
 
+    def _slot(self, ph, k: int) -> int:
+        """Slot holding post_k at its own cell: opp(k) in the SWAPPED phase, else k (compile time)."""
+        return self.opp[k] if self.inplace and ph == SWAPPED else k
+
     @ti.func
-    def _pull(self, f: ti.template(), wall: ti.template(), ip: ti.template(), p, i: ti.template(),
-              vec: ti.template(), pos, interior: ti.template()):
-        """Pre-collision population i of the cell(s) at pos, streamed with the boundary rules.
-        vec: lane mode (pos[0] is the block; x faces are handled by the caller) or point mode (natural).
-        interior: the row touches no y/z face (lane mode): plain streaming, no face tests."""
+    def _own_post(self, f: ti.template(), ip: ti.template(), p, ph: ti.template(), k: ti.template(),
+                  vec: ti.template(), pos):
+        """Post-collision population k of the cell(s) pos themselves (for the wall rules). STREAMED keeps
+        it at pos + c_k: a neighbour's slot, or the ghost beyond a wall it was pushed through."""
+        res = self._zero(vec)
+        if ti.static(self.inplace and ph == STREAMED):
+            ck = ti.static(self.cint[k])
+            loc = [pos[0]] + [self._wrap(ip, pos[a] + ck[a], a, False) for a in ti.static(range(1, self.dim))]
+            if ti.static(not vec):
+                loc[0] = self._wrap(ip, pos[0] + ck[0], 0, True)
+            res = self._read(f, ip, p, k, vec, -ck[0], loc)
+        else:
+            res = self._read(f, ip, p, ti.static(self._slot(ph, k)), vec, 0, pos)
+        return res
+
+    @ti.func
+    def _pull(self, f: ti.template(), wall: ti.template(), ip: ti.template(), p, ph: ti.template(),
+              i: ti.template(), vec: ti.template(), pos, interior: ti.template()):
+        """Pre-collision population i of the cell(s) at pos, streamed with the boundary rules, from array p
+        in phase ph. vec: lane mode (pos[0] is the block; x faces are handled by the caller) or point mode
+        (natural). interior: the row touches no y/z face (lane mode): plain streaming, no face tests."""
         cands = ti.static([] if interior else self.cands[i, vec])
         res = self._zero(vec)
         if ti.static(len(cands) == 0):
-            res = self._stream_slip(f, ip, p, i, vec, pos, [], interior)
+            res = self._stream_slip(f, ip, p, ph, i, vec, pos, [], interior)
         else:
             outs = [self._outside(ip, pos, cd) for cd in ti.static(cands)]
             code = 0
@@ -178,21 +246,22 @@ class Stepper:
                 if ti.static(cands[k].kind != "free_slip"):
                     code = ti.select(outs[k], k + 1, code)
             if code == 0:
-                res = self._stream_slip(f, ip, p, i, vec, pos, outs, False)
+                res = self._stream_slip(f, ip, p, ph, i, vec, pos, outs, False)
             for k in ti.static(range(len(cands))):
                 if ti.static(cands[k].kind != "free_slip"):
                     if code == k + 1:
-                        res = self._rule(f, wall, ip, p, i, vec, pos, cands[k])
+                        res = self._rule(f, wall, ip, p, ph, i, vec, pos, cands[k])
         return res
 
     @ti.func
-    def _stream_slip(self, f: ti.template(), ip: ti.template(), p, i: ti.template(), vec: ti.template(), pos,
-                     outs, interior: ti.template()):
-        """Streaming, with specular reflection on the free-slip faces the source lies beyond (none for an
-        interior row)."""
+    def _stream_slip(self, f: ti.template(), ip: ti.template(), p, ph: ti.template(), i: ti.template(),
+                     vec: ti.template(), pos, outs, interior: ti.template()):
+        """post_i(pos - c_i), with specular reflection on the free-slip faces the source lies beyond (none
+        for an interior row): post_m of the source clamped to pos along the reflected axes, m = i with those
+        components negated."""
         cands = ti.static(self.cands[i, vec])
         slip = ti.static([] if interior else self.slip[i, vec])
-        direction = i
+        slot = ti.cast(ti.static(self._slot(ph, i)), ti.i32)
         for m in ti.static(range(0 if interior else len(self.mirrors[i, vec]))):
             sub, mirror = ti.static(self.mirrors[i, vec][m])
             hit = True
@@ -201,32 +270,44 @@ class Stepper:
                     hit = hit and outs[k]
                 else:
                     hit = hit and not outs[k]
-            direction = ti.select(hit, mirror, direction)
+            slot = ti.select(hit, ti.static(self._slot(ph, mirror)), slot)
         ci = ti.static(self.cint[i])
-        src = [pos[0]] + [self._shift(ip, pos, a, ci[a], not interior) for a in ti.static(range(1, self.dim))]
-        if ti.static(not vec):
-            src[0] = self._shift(ip, pos, 0, ci[0], True)
-        for k in ti.static(slip):
-            a = ti.static(cands[k].axis)
-            src[a] = ti.select(outs[k], pos[a], src[a])
-        return self._load(f, ip, p, direction, vec, int(self.lattice.c[i][0]), src)
+        res = self._zero(vec)
+        if ti.static(self.inplace and ph == STREAMED):
+            # post_k(x - c_k) is slot k of x itself; a reflected population waits in the ghost beyond
+            # the face (x - c_i along the reflected axes), where its push put it
+            loc = [pos[a] for a in ti.static(range(self.dim))]
+            for k in ti.static(slip):
+                a = ti.static(cands[k].axis)
+                loc[a] = ti.select(outs[k], pos[a] - ci[a], pos[a])
+            res = self._read(f, ip, p, slot, vec, 0, loc)
+        else:
+            src = [pos[0]] + [self._shift(ip, pos, a, ci[a], not interior)
+                              for a in ti.static(range(1, self.dim))]
+            if ti.static(not vec):
+                src[0] = self._shift(ip, pos, 0, ci[0], True)
+            for k in ti.static(slip):
+                a = ti.static(cands[k].axis)
+                src[a] = ti.select(outs[k], pos[a], src[a])
+            res = self._read(f, ip, p, slot, vec, ci[0], src)
+        return res
 
     @ti.func
-    def _rule(self, f: ti.template(), wall: ti.template(), ip: ti.template(), p, i: ti.template(),
-              vec: ti.template(), pos, cd: ti.template()):
+    def _rule(self, f: ti.template(), wall: ti.template(), ip: ti.template(), p, ph: ti.template(),
+              i: ti.template(), vec: ti.template(), pos, cd: ti.template()):
         """Population i entering through the non-periodic, non-free-slip face cd."""
         wi = ti.static(float(self.lattice.w[i]))
-        opp = ti.static(int(self.lattice.opposite[i]))
+        opp = ti.static(self.opp[i])
         res = self._zero(vec)
         if ti.static(cd.kind == "far_field"):
             res = self._zero(vec) + ti.static(self.g_ambient[i])
         elif ti.static(cd.kind in ("bounce_back", "velocity_inlet")):
-            res = self._load(f, ip, p, opp, vec, 0, pos)
+            res = self._own_post(f, ip, p, ph, opp, vec, pos)
             if ti.static(cd.spec.moving):
                 uw = self._wall_velocity(wall, ip, vec, pos, cd)
                 res += ti.static(6.0 * wi) * dot_c(self.lattice, i, uw)
-        else:  # outflow: anti-bounce-back at density rho_out, velocity of the boundary cell
-            own = [self._load(f, ip, p, k, vec, 0, pos) for k in ti.static(range(self.lattice.q))]
+        else:  # outflow (two-lattice only): anti-bounce-back at rho_out, velocity of the boundary cell
+            own = [self._own_post(f, ip, p, ph, k, vec, pos) for k in ti.static(range(self.lattice.q))]
             drho, j = moments(self.lattice, own)
             u = [j[a] / (1.0 + drho) for a in ti.static(range(self.lattice.dim))]
             uu = u[0] * u[0]
@@ -296,41 +377,62 @@ class Stepper:
         return out
 
     @ti.func
-    def _collide_store(self, f: ti.template(), ip: ti.template(), fp: ti.template(), p, b, r, g, drho, j,
-                       force: ti.template()):
-        """Collide the L cells of block b, row r, and store parity 1 - p."""
+    def _collide_store(self, f: ti.template(), ip: ti.template(), fp: ti.template(), p, ph: ti.template(), b,
+                       r, g, drho, j, force: ti.template(), interior: ti.template()):
+        """Collide the L cells of block b, row r, and store them: two-lattice, in parity 1 - p; in place,
+        from STREAMED into the cells' own slots swapped, from SWAPPED pushed to slot i of x + c_i."""
         out = self._relax(ip, fp, g, drho, j, force, [self._lane_x(ip, b)] + r)
-        idx = self._idx(ip, b, r)
-        for i in ti.static(range(self.lattice.q)):
-            f[1 - p, i, idx] = out[i]
+        if ti.static(not self.inplace):
+            for i in ti.static(range(self.lattice.q)):
+                f[1 - p, i, self._fidx(ip, b, r)] = out[i]
+        elif ti.static(ph == STREAMED):
+            for i in ti.static(range(self.lattice.q)):
+                f[p, self.opp[i], self._fidx(ip, b, r)] = out[i]
+        else:
+            nb = ip[I_NB]
+            for i in ti.static(range(self.lattice.q)):
+                ci = ti.static(self.cint[i])
+                # rows on a face push into the ghosts beyond it (or wrap, periodic)
+                loc = [r[a - 1] + ci[a] if ti.static(interior) else self._wrap(ip, r[a - 1] + ci[a], a, False)
+                       for a in ti.static(range(1, self.dim))]
+                if ti.static(ci[0] == 0):
+                    f[p, i, self._fidx(ip, b, loc)] = out[i]
+                elif ti.static(ci[0] == 1):  # to x + 1: next block, or the first block rotated by one lane
+                    f[p, i, self._fidx(ip, ti.select(b < nb - 1, b + 1, 0), loc)] = ti.select(
+                        b < nb - 1, out[i], self._rotate(out[i], -1))
+                else:  # to x - 1: previous block, or the last block rotated by one lane
+                    f[p, i, self._fidx(ip, ti.select(b > 0, b - 1, nb - 1), loc)] = ti.select(
+                        b > 0, out[i], self._rotate(out[i], 1))
 
     @ti.func
     def _cell(self, f: ti.template(), fl: ti.template(), wall: ti.template(), ip: ti.template(),
-              fp: ti.template(), p, b, r, xfaces: ti.template(), interior: ti.template()):
+              fp: ti.template(), p, ph: ti.template(), b, r, xfaces: ti.template(), interior: ti.template()):
         """Update the L cells of block b, row r (rest coordinates); interior: the row touches no y/z face.
         With xfaces, the first lane of block 0 and the last of block nb - 1 take the x faces' rules, cell by
         cell; without, x is treated as periodic (blocks that touch no x face)."""
         nb = ip[I_NB]
         pos = [b] + r
-        g = [self._pull(f, wall, ip, p, i, True, pos, interior) for i in ti.static(range(self.lattice.q))]
+        g = [self._pull(f, wall, ip, p, ph, i, True, pos, interior) for i in ti.static(range(self.lattice.q))]
         if ti.static(xfaces):
             if b == 0:
                 for i in ti.static(range(self.lattice.q)):
                     if ti.static(self.lattice.c[i][0] == 1):
-                        g[i][0] = self._pull(f, wall, ip, p, i, False, [0] + r, False)[0]
+                        g[i][0] = self._pull(f, wall, ip, p, ph, i, False, [0] + r, False)[0]
             if b == nb - 1:
                 for i in ti.static(range(self.lattice.q)):
                     if ti.static(self.lattice.c[i][0] == -1):
-                        g[i][self.L - 1] = self._pull(f, wall, ip, p, i, False, [nb * self.L - 1] + r,
-                                                             False)[0]
+                        g[i][self.L - 1] = self._pull(f, wall, ip, p, ph, i, False, [nb * self.L - 1] + r,
+                                                      False)[0]
         drho, j = moments(self.lattice, g)
         if ti.static(self.has_body_force):
-            self._collide_store(f, ip, fp, p, b, r, g, drho, j, self._read_force(fl, ip, fp, b, r))
+            self._collide_store(f, ip, fp, p, ph, b, r, g, drho, j, self._read_force(fl, ip, fp, b, r),
+                                interior)
         else:  # rows away from the force box skip the Guo terms (a uniform branch per row)
             if self._in_force_rows(ip, r):
-                self._collide_store(f, ip, fp, p, b, r, g, drho, j, self._read_force(fl, ip, fp, b, r))
+                self._collide_store(f, ip, fp, p, ph, b, r, g, drho, j, self._read_force(fl, ip, fp, b, r),
+                                    interior)
             else:
-                self._collide_store(f, ip, fp, p, b, r, g, drho, j, [])
+                self._collide_store(f, ip, fp, p, ph, b, r, g, drho, j, [], interior)
 
     @ti.func
     def _row(self, u, lo: ti.template(), mz):
@@ -357,15 +459,16 @@ class Stepper:
 
     @ti.func
     def _update(self, f: ti.template(), fl: ti.template(), wall: ti.template(), ip: ti.template(),
-                fp: ti.template(), p, b, y, z, xfaces: ti.template(), interior: ti.template()):
+                fp: ti.template(), p, ph: ti.template(), b, y, z, xfaces: ti.template(),
+                interior: ti.template()):
         if ti.static(self.dim == 2):
-            self._cell(f, fl, wall, ip, fp, p, b, [y], xfaces, interior)
+            self._cell(f, fl, wall, ip, fp, p, ph, b, [y], xfaces, interior)
         else:
-            self._cell(f, fl, wall, ip, fp, p, b, [y, z], xfaces, interior)
+            self._cell(f, fl, wall, ip, fp, p, ph, b, [y, z], xfaces, interior)
 
     @ti.func
     def _rows(self, f: ti.template(), fl: ti.template(), wall: ti.template(), ip: ti.template(),
-              fp: ti.template(), p, part: ti.template()):
+              fp: ti.template(), p, ph: ti.template(), part: ti.template()):
         """One flat parallel loop over (block, row) of a part of the grid (see sweep):
         "all": every block and row, x periodic; "interior": the blocks away from non-periodic x faces on
         the rows that touch no y/z face (no boundary test); "boundary": the rest (the y/z face rows, and
@@ -377,14 +480,14 @@ class Stepper:
         if ti.static(part == "all"):
             for t in range(nb * ny * nz):
                 y, z = self._row(t % (ny * nz), 0, nz)
-                self._update(f, fl, wall, ip, fp, p, t // (ny * nz), y, z, False, False)
+                self._update(f, fl, wall, ip, fp, p, ph, t // (ny * nz), y, z, False, False)
         elif ti.static(part == "interior"):
             my, mz = ti.max(ny - 2, 0), nz
             if ti.static(self.dim == 3):
                 mz = ti.max(nz - 2, 0)
             for t in range(inner * my * mz):
                 y, z = self._row(t % (my * mz), 1, mz)
-                self._update(f, fl, wall, ip, fp, p, b0 + t // (my * mz), y, z, False, True)
+                self._update(f, fl, wall, ip, fp, p, ph, b0 + t // (my * mz), y, z, False, True)
         else:
             shell = self._shell_rows(ip)
             edges = 0  # blocks 0 and nb - 1, when the x faces are not periodic
@@ -399,30 +502,30 @@ class Stepper:
                     u = t - edges * ny * nz
                     b = b0 + u // shell
                     y, z = self._shell_row(ip, u % shell)
-                self._update(f, fl, wall, ip, fp, p, b, y, z, xfaces, False)
+                self._update(f, fl, wall, ip, fp, p, ph, b, y, z, xfaces, False)
 
     @ti.kernel
     def sweep(self, f: ti.template(), fl: ti.template(), wall: ti.template(), ip: ti.types.ndarray(),
-              fp: ti.types.ndarray(), p: ti.i32):
-        """One step of the whole grid, parity p -> 1 - p. With any non-periodic face, two loops: the
-        interior (rows and blocks that touch no face: plain streaming, which LLVM vectorizes cleanly; the
-        bulk of the work) and the boundary (every face test; x faces cell by cell on the outer lanes of
-        blocks 0 and nb - 1). Fully periodic grids take one loop."""
+              fp: ti.types.ndarray(), p: ti.i32, ph: ti.template()):
+        """One step of the whole grid from array p in phase ph (module doc). With any non-periodic face, two
+        loops: the interior (rows and blocks that touch no face: plain streaming, which LLVM vectorizes
+        cleanly; the bulk of the work) and the boundary (every face test; x faces cell by cell on the outer
+        lanes of blocks 0 and nb - 1). Fully periodic grids take one loop."""
         if ti.static(self.periodic):
-            self._rows(f, fl, wall, ip, fp, p, "all")
+            self._rows(f, fl, wall, ip, fp, p, ph, "all")
         else:
-            self._rows(f, fl, wall, ip, fp, p, "interior")
-            self._rows(f, fl, wall, ip, fp, p, "boundary")
+            self._rows(f, fl, wall, ip, fp, p, ph, "interior")
+            self._rows(f, fl, wall, ip, fp, p, ph, "boundary")
 
     @ti.kernel
     def box_moments(self, f: ti.template(), wall: ti.template(), rho_out: ti.template(),
-                    vel_out: ti.template(), ip: ti.types.ndarray(), p: ti.i32):
+                    vel_out: ti.template(), ip: ti.types.ndarray(), p: ti.i32, ph: ti.template()):
         """rho and u = sum c f / rho (without force) of the populations the next step collides, cell by
         cell (point mode) in the box [lo, hi) of ip, written to the natural fields rho_out/vel_out: a box
         narrower than the grid costs only its own cells (a lane-mode sweep would touch every x block)."""
         for I in ti.grouped(ti.ndrange(*[(ip[I_LO + a], ip[I_HI + a]) for a in ti.static(range(self.dim))])):
             pos = [I[a] for a in ti.static(range(self.dim))]
-            g = [self._pull(f, wall, ip, p, i, False, pos, False)[0]
+            g = [self._pull(f, wall, ip, p, ph, i, False, pos, False)[0]
                  for i in ti.static(range(self.lattice.q))]
             drho, j = moments(self.lattice, g)
             u = velocity(j, drho)
@@ -430,10 +533,48 @@ class Stepper:
             vel_out[I] = ti.Vector([u[a] for a in ti.static(range(self.dim))])
 
     @ti.kernel
-    def worst(self, f: ti.template(), n: ti.i32, p: ti.i32, out: ti.types.ndarray()):
-        """out[0] = max over the n stored vectors of |u|^2, or 1e30 where non-finite or rho <= 0."""
-        for j in range(n):
-            g = [f[p, i, j] for i in ti.static(range(self.lattice.q))]
+    def shift(self, f: ti.template(), ip: ti.types.ndarray(), p: ti.i32, ph: ti.template(),
+              offset: ti.types.ndarray()):
+        """Array 1 - p <- array p translated: the cell I takes the populations of the cell I + offset, the
+        ambient ones where that cell lies beyond a non-periodic face; periodic axes roll. Covers the ghosts
+        (in the STREAMED phase they hold populations pushed out through a wall)."""
+        nb = ip[I_NB]
+        ghost = ti.static(self.ghosts)
+        for I in ti.grouped(ti.ndrange(*[(-ghost[a], self._n(ip, a) + ghost[a])
+                                         for a in ti.static(range(self.dim))])):
+            for k in ti.static(range(self.lattice.q)):
+                # the slot holds post_k of cell I (two-lattice), post_opp(k) of I (SWAPPED), post_k of
+                # I - c_k (STREAMED; wrapped in x, which has no ghosts); it moves with that cell
+                ck = ti.static(self.cint[k] if self.inplace and ph == STREAMED else [0] * self.dim)
+                inside = True
+                src = I
+                for a in ti.static(range(self.dim)):
+                    n = self._n(ip, a)
+                    if ti.static(self.faces[2 * a].kind == "periodic"):
+                        src[a] = (I[a] + offset[a]) % n
+                    else:
+                        cell = I[a] - ck[a]
+                        if ti.static(a == 0):
+                            cell = self._wrap(ip, cell, 0, True)
+                        cell += offset[a]
+                        inside = inside and 0 <= cell and cell < n
+                        src[a] = cell + ck[a]
+                        if ti.static(a == 0):
+                            src[a] = self._wrap(ip, src[a], 0, True)
+                v = ti.cast(ti.static(self.g_ambient[self._slot(ph, k)]), ti.f32)
+                if inside:
+                    v = f[p, k, self._fidx(ip, src[0] % nb, [src[a] for a in ti.static(range(1, self.dim))])][
+                        src[0] // nb]
+                f[1 - p, k, self._fidx(ip, I[0] % nb, [I[a] for a in ti.static(range(1, self.dim))])][
+                    I[0] // nb] = v
+
+    @ti.kernel
+    def worst(self, f: ti.template(), ip: ti.types.ndarray(), p: ti.i32, out: ti.types.ndarray()):
+        """out[0] = max over the cells of |u|^2 of their stored slots, or 1e30 where non-finite or rho <= 0
+        (in the STREAMED phase a face cell's entering slots are stale: a trigger that check() confirms)."""
+        for I in ti.grouped(ti.ndrange(*[(0, ip[a]) for a in ti.static(range(self.dim))])):
+            g = [f[p, i, self._fidx(ip, I[0], [I[a] for a in ti.static(range(1, self.dim))])]
+                 for i in ti.static(range(self.lattice.q))]
             drho, mom = moments(self.lattice, g)
             rho = 1.0 + drho
             m2 = mom[0] * mom[0]

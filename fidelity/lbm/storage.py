@@ -15,13 +15,21 @@ import numpy as np
 import taichi as ti
 
 MIN_CELLS = 1 << 15
+PAD = 3  # vectors of padding per direction (breaks 4 KiB aliasing of the direction streams)
 _POOL: dict[tuple, list["Storage"]] = {}
+
+
+def population_stride(shape: tuple, lanes: int) -> int:
+    """Vectors per direction of the populations of a grid `shape`: blocks x rows with a ghost layer on
+    each side of the rest axes (stepper.py), plus PAD."""
+    return -(-shape[0] // lanes) * int(np.prod([n + 2 for n in shape[1:]])) + PAD
 
 
 @dataclass
 class Storage:
-    """Fields with capacities: f (2, Q, cap) and fl (dim, cap) of L-vectors; wall (2 dim, M[, M]);
-    rho_buf / vel_buf natural fields of shape `cap_shape`: the solver's rho / vel moment fields."""
+    """Fields with capacities: f (2, Q, cap) and fl (dim, cap) of L-vectors (fl without ghosts); wall
+    (2 dim, M[, M]); rho_buf / vel_buf natural fields of shape `cap_shape`: the solver's rho / vel moment
+    fields."""
 
     cap: int
     cap_m: int
@@ -48,7 +56,7 @@ def acquire(owner, key: tuple, lanes: int, q: int, shape: tuple, stride: int) ->
         dim = len(shape)
         scale = max(1.0, (MIN_CELLS / float(np.prod(shape))) ** (1.0 / dim))
         cap_shape = tuple(int(np.ceil(n * scale)) for n in shape)
-        cap = max(stride, int(np.prod(cap_shape)) // lanes + stride - int(np.prod(shape)) // lanes)
+        cap = max(stride, population_stride(cap_shape, lanes))
         cap_m = max(cap_shape)
         vec = ti.types.vector
         store = Storage(cap, cap_m, cap_shape,

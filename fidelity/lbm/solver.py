@@ -128,14 +128,14 @@ class LBMSolver:
         self.nb = shape[0] // self.L
         self.rest = shape[1:]
         self.ncb = self.nb * int(np.prod(self.rest))
-        self.stride = storage.population_stride(shape, self.L)
-        self.nstore = self.stride - storage.PAD  # stored vectors per direction, ghosts included
+        self._ghosts = storage.ghost_layers(self.faces, dim)
+        self.nstore = storage.population_stride(shape, self.L, self._ghosts) - storage.PAD  # with ghosts
         self._stepper = st.get_stepper(lat, self.L, self.collision, self.smagorinsky > 0, self.faces,
                                        self.boundaries.ambient_rho, tuple(self.boundaries.ambient_u),
                                        self.body_force is not None, self.inplace)
 
         self.force = ti.Vector.field(dim, ti.f32, shape=shape)
-        store = storage.acquire(self, self._stepper.key, self.L, lat.q, shape, self.stride)
+        store = storage.acquire(self, self._stepper.key, self.L, lat.q, shape, self._ghosts)
         self._f, self._fl, self._wall = store.f, store.fl, store.wall  # populations, force used, walls
         self.rho, self.vel = store.rho_buf, store.vel_buf  # pooled: at least `shape`, cells beyond unused
         self._stat = ti.ndarray(ti.f32, shape=(1,))
@@ -208,12 +208,11 @@ class LBMSolver:
     def populations(self) -> np.ndarray:
         """The populations the next step streams (post-collision), unshifted, float64 (Q, *shape)."""
         stored = from_lanes(self._f.to_numpy()[self._p, :, : self.nstore].astype(np.float64),
-                            self.shape[:1] + tuple(n + 2 for n in self.rest))
-        inner = (slice(None),) + (slice(1, -1),) * (self.dim - 1)
+                            self._stored_shape())
         if not self.inplace:
-            g = stored[(slice(None),) + inner]
+            g = stored[(slice(None),) + self._inner()]
         elif self._phase == st.SWAPPED:  # post_k(x) in slot opp(k) of x
-            g = stored[(self.lattice.opposite,) + inner]
+            g = stored[(self.lattice.opposite,) + self._inner()]
         else:  # post_k(x) in slot k of x + c_k: the neighbour, the ghost beyond a wall, or wrapped
             g = np.stack([self._located(stored[k], self.lattice.c[k]) for k in range(self.lattice.q)])
         return g + self.lattice.w.reshape((-1,) + (1,) * self.dim)
@@ -227,8 +226,8 @@ class LBMSolver:
         g = f - self.lattice.w.reshape((-1,) + (1,) * self.dim)
         if self.inplace:
             g, self._phase = g[self.lattice.opposite], st.SWAPPED
-        ghosted = np.zeros((q,) + self.shape[:1] + tuple(n + 2 for n in self.rest))
-        ghosted[(slice(None), slice(None)) + (slice(1, -1),) * (self.dim - 1)] = g
+        ghosted = np.zeros((q,) + self._stored_shape())
+        ghosted[(slice(None),) + self._inner()] = g
         full = np.zeros((2, q, self._f.shape[2], self.L), dtype=np.float32)
         full[:, :, : self.nstore] = to_lanes(ghosted, self.L)
         self._f.from_numpy(full)
@@ -346,14 +345,21 @@ class LBMSolver:
         self._gathered = box
         return box
 
+    def _stored_shape(self) -> tuple[int, ...]:
+        """Natural shape of the stored populations of one slot: the grid with its ghost layers."""
+        return tuple(n + 2 * g for n, g in zip(self.shape, self._ghosts, strict=True))
+
+    def _inner(self) -> tuple[slice, ...]:
+        """Index of the grid's own cells in an array of `_stored_shape`."""
+        return tuple(slice(g, g + n) for n, g in zip(self.shape, self._ghosts, strict=True))
+
     def _located(self, stored: np.ndarray, c: np.ndarray) -> np.ndarray:
-        """(shape) values at x + c of one slot stored with ghosts (nx, ny + 2[, nz + 2]): x and periodic
-        axes wrap, the others reach into the ghosts."""
+        """(shape) values at x + c of one slot of `_stored_shape`: x and periodic axes wrap, the others
+        reach into the ghosts."""
         out = np.roll(stored, -int(c[0]), axis=0)
         for a in range(1, self.dim):
-            n, face = self.shape[a], self.faces[2 * a]
-            take = np.arange(n) + int(c[a])
-            out = np.take(out, take % n + 1 if face.kind == "periodic" else take + 1, axis=a)
+            take = np.arange(self.shape[a]) + int(c[a])
+            out = np.take(out, take + 1 if self._ghosts[a] else take % self.shape[a], axis=a)
         return out
 
     def _sizes(self) -> tuple[int, int]:

@@ -35,6 +35,7 @@ import math
 import taichi as ti
 
 from fidelity.lbm import boundary as bc
+from fidelity.lbm import runtime, storage
 from fidelity.lbm.collision import collide
 from fidelity.lbm.lattice import dot_c, moments, velocity
 
@@ -96,8 +97,8 @@ class Stepper:
         amb = lat.equilibrium(ambient_rho, list(ambient_u[:dim]))
         self.g_ambient = [float(v) for v in amb - lat.w]
         self.tang = [[a for a in range(dim) if a != k // 2] for k in range(2 * dim)]
-        # ghost layers per axis that can hold populations (none in x, none along periodic axes)
-        self.ghosts = [int(a > 0 and faces[2 * a].kind != "periodic") for a in range(dim)]
+        self.ghosts = storage.ghost_layers(faces, dim)
+        self.serial = runtime.is_cpu()  # loop structure (_tasks): serial inner lines on the CPU
         # static boundary tables per (direction, lane mode): candidate faces, free-slip ones, mirror subsets
         self.cands, self.slip, self.mirrors = {}, {}, {}
         for i in range(lat.q):
@@ -129,10 +130,12 @@ class Stepper:
 
     @ti.func
     def _fidx(self, ip: ti.template(), b, r):
-        """Index of block b, row r in the populations, whose rest coordinates run from -1 to n (ghosts)."""
-        j = b * (ip[I_N1] + 2) + r[0] + 1
+        """Index of block b, row r in the populations: rest coordinates along a non-periodic axis run from
+        -1 to n (the ghosts), along a periodic one from 0 to n - 1."""
+        g = ti.static(self.ghosts)
+        j = b * (ip[I_N1] + 2 * g[1]) + r[0] + g[1]
         if ti.static(self.dim == 3):
-            j = j * (ip[I_N2] + 2) + r[1] + 1
+            j = j * (ip[I_N2] + 2 * g[2]) + r[1] + g[2]
         return j
 
     @ti.func
@@ -261,9 +264,10 @@ class Stepper:
         components negated."""
         cands = ti.static(self.cands[i, vec])
         slip = ti.static([] if interior else self.slip[i, vec])
+        mirrors = ti.static([] if interior else self.mirrors[i, vec])
         slot = ti.cast(ti.static(self._slot(ph, i)), ti.i32)
-        for m in ti.static(range(0 if interior else len(self.mirrors[i, vec]))):
-            sub, mirror = ti.static(self.mirrors[i, vec][m])
+        for m in ti.static(range(len(mirrors))):
+            sub, mirror = ti.static(mirrors[m])
             hit = True
             for k in ti.static(slip):
                 if ti.static(k in sub):
@@ -467,42 +471,96 @@ class Stepper:
             self._cell(f, fl, wall, ip, fp, p, ph, b, [y, z], xfaces, interior)
 
     @ti.func
-    def _rows(self, f: ti.template(), fl: ti.template(), wall: ti.template(), ip: ti.template(),
-              fp: ti.template(), p, ph: ti.template(), part: ti.template()):
-        """One flat parallel loop over (block, row) of a part of the grid (see sweep):
-        "all": every block and row, x periodic; "interior": the blocks away from non-periodic x faces on
-        the rows that touch no y/z face (no boundary test); "boundary": the rest (the y/z face rows, and
-        with non-periodic x faces blocks 0 and nb - 1 on every row)."""
-        nb, ny, nz = ip[I_NB], ip[I_N1], ip[I_N2]
-        xfaces = ti.static(self.faces[0].kind != "periodic")
-        b0 = ti.static(1 if xfaces else 0)
-        inner = ti.max(nb - 2 * b0, 0)  # blocks away from the x faces
-        if ti.static(part == "all"):
-            for t in range(nb * ny * nz):
-                y, z = self._row(t % (ny * nz), 0, nz)
-                self._update(f, fl, wall, ip, fp, p, ph, t // (ny * nz), y, z, False, False)
-        elif ti.static(part == "interior"):
-            my, mz = ti.max(ny - 2, 0), nz
+    def _local(self, params: ti.template(), n: ti.template(), dtype: ti.template()):
+        """The first n parameters as a local vector, kept in registers (loads from the parameter array
+        would be repeated after every population store, which the compiler cannot prove apart)."""
+        return ti.Vector([params[k] for k in ti.static(range(n))], dt=dtype)
+
+    @ti.func
+    def _line(self, f: ti.template(), fl: ti.template(), wall: ti.template(), ip: ti.template(),
+              fp: ti.template(), p, ph: ti.template(), b, y, lo, hi, interior: ti.template()):
+        """Update block b along the last axis from lo to hi, serially (3-D: row y, z in [lo, hi); 2-D:
+        y in [lo, hi)): consecutive rows, index arithmetic without divisions."""
+        iv, fv = self._local(ip, N_IPARAMS, ti.i32), self._local(fp, N_FPARAMS, ti.f32)
+        for s in range(lo, hi):
             if ti.static(self.dim == 3):
-                mz = ti.max(nz - 2, 0)
-            for t in range(inner * my * mz):
-                y, z = self._row(t % (my * mz), 1, mz)
-                self._update(f, fl, wall, ip, fp, p, ph, b0 + t // (my * mz), y, z, False, True)
+                self._update(f, fl, wall, iv, fv, p, ph, b, y, s, False, interior)
+            else:
+                self._update(f, fl, wall, iv, fv, p, ph, b, s, 0, False, interior)
+
+    # The parallel loops are written in the kernels themselves: a loop inside a ti.func received its
+    # scalar arguments through memory and ran a third slower.
+    def _b0(self) -> int:
+        """First block away from the x faces: 1 when they are not periodic."""
+        return int(self.faces[0].kind != "periodic")
+
+    @ti.func
+    def _inner_blocks(self, ip: ti.template()):
+        """Blocks away from non-periodic x faces (all of them when x is periodic)."""
+        return ti.max(ip[I_NB] - 2 * ti.static(self._b0()), 0)
+
+    @ti.func
+    def _tasks(self, ip: ti.template(), interior: ti.template()):
+        """Iterations of the main loop over the whole grid (x periodic) or its interior (the blocks away
+        from non-periodic x faces, the rows that touch no y/z face): on the CPU lines along the last axis
+        (`_line`), on a GPU single rows."""
+        blocks, n1, n2 = ip[I_NB], ip[I_N1], ip[I_N2]
+        if ti.static(interior):
+            blocks, n1 = self._inner_blocks(ip), ti.max(ip[I_N1] - 2, 0)
+            if ti.static(self.dim == 3):
+                n2 = ti.max(ip[I_N2] - 2, 0)
+        res = blocks * n1 * n2
+        if ti.static(self.serial):
+            res = blocks * (n1 if ti.static(self.dim == 3) else 1)
+        return res
+
+    @ti.func
+    def _task(self, f: ti.template(), fl: ti.template(), wall: ti.template(), ip: ti.template(),
+              fp: ti.template(), p, ph: ti.template(), t, interior: ti.template()):
+        """Iteration t of the main loop (see _tasks)."""
+        lo = ti.static(1 if interior else 0)
+        b0 = ti.static(self._b0() if interior else 0)
+        n1, n2 = ip[I_N1] - 2 * lo, ip[I_N2] - 2 * lo
+        if ti.static(self.serial and self.dim == 3):
+            self._line(f, fl, wall, ip, fp, p, ph, b0 + t // n1, lo + t % n1, lo, lo + n2, interior)
+        elif ti.static(self.serial):
+            self._line(f, fl, wall, ip, fp, p, ph, b0 + t, 0, lo, lo + n1, interior)
         else:
-            shell = self._shell_rows(ip)
-            edges = 0  # blocks 0 and nb - 1, when the x faces are not periodic
-            if ti.static(xfaces):
-                edges = ti.min(nb, 2)
-            for t in range(edges * ny * nz + inner * shell):
-                b, y, z = 0, 0, 0
-                if t < edges * ny * nz:
-                    b = (t // (ny * nz)) * (nb - 1)
-                    y, z = self._row(t % (ny * nz), 0, nz)
-                else:
-                    u = t - edges * ny * nz
-                    b = b0 + u // shell
-                    y, z = self._shell_row(ip, u % shell)
-                self._update(f, fl, wall, ip, fp, p, ph, b, y, z, xfaces, False)
+            iv, fv = self._local(ip, N_IPARAMS, ti.i32), self._local(fp, N_FPARAMS, ti.f32)
+            mz = n2 if ti.static(self.dim == 3) else 1
+            y, z = self._row(t % (n1 * mz), lo, mz)
+            self._update(f, fl, wall, iv, fv, p, ph, b0 + t // (n1 * mz), y, z, False, interior)
+
+    @ti.func
+    def _edge_blocks(self, ip: ti.template()):
+        """Blocks 0 and nb - 1 when the x faces are not periodic (each on every row), else none."""
+        res = 0
+        if ti.static(self._b0()):
+            res = ti.min(ip[I_NB], 2)
+        return res
+
+    @ti.func
+    def _boundary_tasks(self, ip: ti.template()):
+        """Rows of the boundary loop: blocks 0 and nb - 1 on every row (non-periodic x), then the y/z face
+        rows of the other blocks."""
+        return self._edge_blocks(ip) * ip[I_N1] * ip[I_N2] + self._inner_blocks(ip) * self._shell_rows(ip)
+
+    @ti.func
+    def _boundary_task(self, f: ti.template(), fl: ti.template(), wall: ti.template(), ip: ti.template(),
+                       fp: ti.template(), p, ph: ti.template(), t):
+        """Row t of the boundary loop (see _boundary_tasks); x faces cell by cell on the outer lanes."""
+        iv, fv = self._local(ip, N_IPARAMS, ti.i32), self._local(fp, N_FPARAMS, ti.f32)
+        rows = iv[I_N1] * iv[I_N2]
+        edge = self._edge_blocks(iv) * rows
+        b, y, z = 0, 0, 0
+        if t < edge:
+            b = (t // rows) * (iv[I_NB] - 1)
+            y, z = self._row(t % rows, 0, iv[I_N2])
+        else:
+            shell = self._shell_rows(iv)
+            b = ti.static(self._b0()) + (t - edge) // shell
+            y, z = self._shell_row(iv, (t - edge) % shell)
+        self._update(f, fl, wall, iv, fv, p, ph, b, y, z, ti.static(self._b0() == 1), False)
 
     @ti.kernel
     def sweep(self, f: ti.template(), fl: ti.template(), wall: ti.template(), ip: ti.types.ndarray(),
@@ -512,10 +570,13 @@ class Stepper:
         cleanly; the bulk of the work) and the boundary (every face test; x faces cell by cell on the outer
         lanes of blocks 0 and nb - 1). Fully periodic grids take one loop."""
         if ti.static(self.periodic):
-            self._rows(f, fl, wall, ip, fp, p, ph, "all")
+            for t in range(self._tasks(ip, False)):
+                self._task(f, fl, wall, ip, fp, p, ph, t, False)
         else:
-            self._rows(f, fl, wall, ip, fp, p, ph, "interior")
-            self._rows(f, fl, wall, ip, fp, p, ph, "boundary")
+            for t in range(self._tasks(ip, True)):
+                self._task(f, fl, wall, ip, fp, p, ph, t, True)
+            for t in range(self._boundary_tasks(ip)):
+                self._boundary_task(f, fl, wall, ip, fp, p, ph, t)
 
     @ti.kernel
     def box_moments(self, f: ti.template(), wall: ti.template(), rho_out: ti.template(),

@@ -19,10 +19,17 @@ PAD = 3  # vectors of padding per direction (breaks 4 KiB aliasing of the direct
 _POOL: dict[tuple, list["Storage"]] = {}
 
 
-def population_stride(shape: tuple, lanes: int) -> int:
-    """Vectors per direction of the populations of a grid `shape`: blocks x rows with a ghost layer on
-    each side of the rest axes (stepper.py), plus PAD."""
-    return -(-shape[0] // lanes) * int(np.prod([n + 2 for n in shape[1:]])) + PAD
+def ghost_layers(faces: list, dim: int) -> list[int]:
+    """Ghost cells on each side of each axis in the population layout (stepper.py): one beyond the faces
+    of a non-periodic y/z axis, none in x (it wraps in the lanes) or along periodic axes."""
+    return [int(a > 0 and faces[2 * a].kind != "periodic") for a in range(dim)]
+
+
+def population_stride(shape: tuple, lanes: int, ghosts: list[int]) -> int:
+    """Vectors per direction of the populations of a grid `shape` with `ghosts` layers: blocks x rows,
+    plus PAD."""
+    rows = int(np.prod([n + 2 * g for n, g in zip(shape[1:], ghosts[1:], strict=True)]))
+    return -(-shape[0] // lanes) * rows + PAD
 
 
 @dataclass
@@ -45,8 +52,9 @@ class Storage:
                 and all(c >= n for c, n in zip(self.cap_shape, shape, strict=True)))
 
 
-def acquire(owner, key: tuple, lanes: int, q: int, shape: tuple, stride: int) -> Storage:
+def acquire(owner, key: tuple, lanes: int, q: int, shape: tuple, ghosts: list[int]) -> Storage:
     """Fields for `owner` (a solver) of configuration `key`; returned to the pool when owner dies."""
+    stride = population_stride(shape, lanes, ghosts)
     free = _POOL.setdefault(key, [])
     fitting = [s for s in free if s.fits(stride, shape)]
     if fitting:
@@ -56,7 +64,7 @@ def acquire(owner, key: tuple, lanes: int, q: int, shape: tuple, stride: int) ->
         dim = len(shape)
         scale = max(1.0, (MIN_CELLS / float(np.prod(shape))) ** (1.0 / dim))
         cap_shape = tuple(int(np.ceil(n * scale)) for n in shape)
-        cap = max(stride, population_stride(cap_shape, lanes))
+        cap = max(stride, population_stride(cap_shape, lanes, ghosts))
         cap_m = max(cap_shape)
         vec = ti.types.vector
         store = Storage(cap, cap_m, cap_shape,

@@ -14,11 +14,14 @@ forcing (fidelity.lbm.immersed, 3 iterations) runs before every step, with the s
 limited to the body's box. Timings are medians over --repeats blocks of --steps steps (wall clock;
 "mlups_per_cpu_s" divides by the CPU time of all threads instead, which is less sensitive to other
 processes on a shared machine); the machine load is printed because the numbers move with it.
+The solver streams in place (AA pattern, the default for these periodic boxes); "two_lattice_" rows time
+the same operators with streaming="two_lattice" in the same run, for the ratio.
 Bytes per cell update: 2 Q 4 (read and write every population once, fp32); bandwidth fraction =
 MLUPS x bytes / measured copy bandwidth (numpy copy, single thread, and a Taichi parallel copy kernel;
 the larger is used). "taichi_inplace_gbs" times a parallel kernel that reads and writes the same array:
-without the write-allocate traffic of a copy it runs faster, the bound of an in-place (AA-pattern)
-streaming scheme; the "ceiling" figures are those bandwidths over the bytes per D3Q19 cell update.
+without the write-allocate traffic of a copy it runs faster, the bound of in-place streaming;
+"inplace_fraction" is the MLUPS x bytes over it. The "ceiling" figures are those bandwidths over the bytes
+per D3Q19 cell update: two-lattice (copy) and in-place.
 """
 
 import argparse
@@ -36,6 +39,7 @@ from fidelity.lbm import runtime  # noqa: E402
 
 CONFIGS = {"d3q19": ("D3Q19", (128, 96, 32)), "d2q9": ("D2Q9", (512, 256))}
 OPERATORS = {"": ("regularized", 0.1), "bgk_": ("bgk", None), "rr_": ("recursive", 0.1)}
+TWO_LATTICE = ("", "bgk_")  # operators also timed with two-lattice streaming
 
 
 def median_time(fn, steps: int, repeats: int) -> tuple[float, float]:
@@ -92,11 +96,11 @@ def copy_bandwidth(repeats: int) -> dict:
             "taichi_inplace_gbs": rate(scale_in_place)}
 
 
-def make_solver(lattice: str, shape: tuple, collision: str, smagorinsky):
+def make_solver(lattice: str, shape: tuple, collision: str, smagorinsky, streaming: str = "auto"):
     from fidelity.lbm.solver import LBMSolver
 
     solver = LBMSolver(shape, lattice=lattice, nu=1e-3, collision=collision, smagorinsky=smagorinsky,
-                       check_every=100)
+                       check_every=100, streaming=streaming)
     rng = np.random.default_rng(0)
     solver.initialize(1.0, 0.01 * rng.standard_normal(shape + (len(shape),)))
     solver.force_box = None
@@ -160,6 +164,12 @@ def bench(args) -> dict:
             else:
                 result[f"{name}_{prefix}ib_mlups"] = "n/a"
             del solver
+            if prefix in TWO_LATTICE:
+                two = make_solver(lattice, shape, collision, smag, streaming="two_lattice")
+                two.step(1)
+                result[f"{name}_{prefix}two_lattice_mlups"] = cells / median_time(two.step, args.steps,
+                                                                                   args.repeats)[0] / 1e6
+                del two
     result.update(copy_bandwidth(args.repeats))
     bw = max(result["numpy_copy_gbs"], result["taichi_copy_gbs"])
     for name in CONFIGS:
@@ -167,6 +177,7 @@ def bench(args) -> dict:
             mlups = result[f"{name}_{prefix}mlups"]
             bytes_per_s = mlups * 1e6 * result[f"{name}_bytes_per_cell"]
             result[f"{name}_{prefix}bandwidth_fraction"] = bytes_per_s / (bw * 1e9)
+            result[f"{name}_{prefix}inplace_fraction"] = bytes_per_s / (result["taichi_inplace_gbs"] * 1e9)
     result["bandwidth_fraction"] = result["d3q19_bandwidth_fraction"]
     # what these bandwidths allow a D3Q19 step: a two-lattice scheme (read one array, write another: a
     # copy, write-allocate included) and an in-place one (AA pattern: reads and writes the same lines)

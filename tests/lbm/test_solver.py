@@ -197,6 +197,56 @@ def test_lanes_do_not_change_results_with_all_boundary_kinds():
     assert np.abs(out[0] - out[1]).max() < 1e-6
 
 
+INPLACE_CASES = {
+    # x far field with sponges (x faces in point mode, pushes wrapping through them), a moving wall and a
+    # free-slip face with a sponge on y: corners where a wall outranks the far field
+    "2d": ((16, 8), "D2Q9", {"x-": Face("far_field", sponge=2), "x+": Face("far_field", sponge=2),
+                             "y-": Face("bounce_back", velocity=(0.02, 0.01)),
+                             "y+": Face("free_slip", sponge=2)}, (-1, 1)),
+    # walls and free slip on y and z (edges where both reflect or a wall outranks free slip), far-field x
+    "3d": ((16, 6, 5), "D3Q19", {"x-": "far_field", "x+": "far_field", "y-": "bounce_back", "y+": "free_slip",
+                                 "z-": "free_slip", "z+": Face("velocity_inlet", velocity=(0.02, 0.0, 0.01))},
+           (1, 1, -1)),
+}
+
+
+@pytest.mark.parametrize("case", sorted(INPLACE_CASES))
+def test_inplace_streaming_matches_two_lattice(case):
+    """The in-place (AA) scheme gives the two-lattice sweep's flow to fp32 round-off in both of its storage
+    phases: populations (hence density, velocity, momentum), the IB's unforced moments, and a window shift
+    taken in either phase (populations pushed out through the walls wait in the ghost layer)."""
+    shape, lattice, faces, offset = INPLACE_CASES[case]
+    runs = {}
+    for streaming in ("inplace", "two_lattice"):
+        solver = LBMSolver(shape, lattice=lattice, nu=0.02, collision="bgk", smagorinsky=None,
+                           boundaries=Boundaries(faces=faces), streaming=streaming)
+        assert solver.inplace == (streaming == "inplace")
+        random_state(solver, seed=11)
+        force = np.zeros(shape + (len(shape),), np.float32)
+        force[(slice(4, 9),) + (slice(1, 4),) * (len(shape) - 1)] = 1e-3
+        solver.force.from_numpy(force)
+        out = []
+        for n, move in ((1, True), (1, True), (2, False), (3, False)):  # then streamed, swapped, ...
+            solver.step(n)
+            if move:
+                solver.shift(offset)
+            solver.compute_unforced_moments((0,) * len(shape), shape)
+            out += [solver.populations(), solver.rho.to_numpy()[tuple(slice(0, k) for k in shape)].copy(),
+                    solver.total_momentum()]
+        runs[streaming] = out
+    for got, want in zip(runs["inplace"], runs["two_lattice"], strict=True):
+        assert np.abs(got - want).max() < 3e-7
+
+
+def test_streaming_option_is_checked():
+    outflow = Boundaries(faces={"x-": Face("velocity_inlet", velocity=(0.03, 0.0)), "x+": Face("outflow")})
+    with pytest.raises(ValueError, match="needs periodic or far-field x faces and no outflow"):
+        LBMSolver((16, 8), lattice="D2Q9", boundaries=outflow, streaming="inplace")
+    assert not LBMSolver((16, 8), lattice="D2Q9", boundaries=outflow).inplace  # auto: two lattices
+    with pytest.raises(ValueError, match="unknown streaming"):
+        LBMSolver((16, 8), lattice="D2Q9", streaming="aa")
+
+
 def test_uniform_flow_stays_uniform_along_free_slip_walls():
     bnd = Boundaries(faces={"y-": Face("free_slip"), "y+": Face("free_slip"),
                             "z-": Face("free_slip"), "z+": Face("free_slip")})

@@ -204,9 +204,9 @@ INPLACE_CASES = {
                              "y-": Face("bounce_back", velocity=(0.02, 0.01)),
                              "y+": Face("free_slip", sponge=2)}, (-1, 1)),
     # walls and free slip on y and z (edges where both reflect or a wall outranks free slip), far-field x
+    # (moving walls: the 2-D case)
     "3d": ((16, 6, 5), "D3Q19", {"x-": "far_field", "x+": "far_field", "y-": "bounce_back", "y+": "free_slip",
-                                 "z-": "free_slip", "z+": Face("velocity_inlet", velocity=(0.02, 0.0, 0.01))},
-           (1, 1, -1)),
+                                 "z-": "free_slip", "z+": "bounce_back"}, (1, 1, -1)),
 }
 
 

@@ -59,17 +59,27 @@ def supports_inplace(faces: list) -> bool:
     return faces[0].kind in ("periodic", "far_field") and all(f.kind != "outflow" for f in faces)
 
 
+def serial_lines(shape: tuple, lanes: int) -> bool:
+    """Loop structure for a grid: serial lines along z (one parallel task per (block, y) row) for 3-D
+    grids of at least SERIAL_MIN_LINES rows on the CPU, else one flat parallel loop over (block, row).
+    Measured on the 2-core VM, alternating both in one process (BGK): 128x96x32 (1,536 rows) 167-241
+    MLUPS serial against 125-166 flat; 64x56x24 (448 rows) 84-120 against 101-149; D2Q9 512x256 125-161
+    against 181-200."""
+    return runtime.is_cpu() and len(shape) == 3 and (shape[0] // lanes) * shape[1] >= SERIAL_MIN_LINES
+
+
+SERIAL_MIN_LINES = 1024
 _CACHE: dict = {}
 
 
 def get_stepper(lattice, lanes: int, collision: str, les: bool, faces: list, ambient_rho: float,
-                ambient_u: tuple, body_force: bool, inplace: bool) -> "Stepper":
+                ambient_u: tuple, body_force: bool, inplace: bool, serial: bool) -> "Stepper":
     """The shared Stepper for this static configuration (created on first use)."""
     key = (lattice.name, lanes, collision, les, tuple((f.kind, f.moving, f.rho, f.sponge) for f in faces),
-           float(ambient_rho), tuple(float(v) for v in ambient_u[: lattice.dim]), body_force, inplace)
+           float(ambient_rho), tuple(float(v) for v in ambient_u[: lattice.dim]), body_force, inplace, serial)
     if key not in _CACHE:
         _CACHE[key] = Stepper(lattice, lanes, collision, les, faces, ambient_rho, ambient_u, body_force,
-                              inplace)
+                              inplace, serial)
         _CACHE[key].key = key
     return _CACHE[key]
 
@@ -78,7 +88,8 @@ def get_stepper(lattice, lanes: int, collision: str, les: bool, faces: list, amb
 class Stepper:
     """Compiled kernels for one static configuration (see module doc)."""
 
-    def __init__(self, lattice, lanes, collision, les, faces, ambient_rho, ambient_u, body_force, inplace):
+    def __init__(self, lattice, lanes, collision, les, faces, ambient_rho, ambient_u, body_force, inplace,
+                 serial):
         if inplace and not supports_inplace(faces):
             raise ValueError("in-place streaming needs periodic or far-field x faces and no outflow face")
         self.inplace = inplace
@@ -98,7 +109,7 @@ class Stepper:
         self.g_ambient = [float(v) for v in amb - lat.w]
         self.tang = [[a for a in range(dim) if a != k // 2] for k in range(2 * dim)]
         self.ghosts = storage.ghost_layers(faces, dim)
-        self.serial = runtime.is_cpu()  # loop structure (_tasks): serial inner lines on the CPU
+        self.serial = serial  # loop structure (_tasks, serial_lines)
         # static boundary tables per (direction, lane mode): candidate faces, free-slip ones, mirror subsets
         self.cands, self.slip, self.mirrors = {}, {}, {}
         for i in range(lat.q):
@@ -502,8 +513,8 @@ class Stepper:
     @ti.func
     def _tasks(self, ip: ti.template(), interior: ti.template()):
         """Iterations of the main loop over the whole grid (x periodic) or its interior (the blocks away
-        from non-periodic x faces, the rows that touch no y/z face): on the CPU lines along the last axis
-        (`_line`), on a GPU single rows."""
+        from non-periodic x faces, the rows that touch no y/z face): serial lines along z (`_line`), or
+        single rows (see serial_lines)."""
         blocks, n1, n2 = ip[I_NB], ip[I_N1], ip[I_N2]
         if ti.static(interior):
             blocks, n1 = self._inner_blocks(ip), ti.max(ip[I_N1] - 2, 0)

@@ -8,7 +8,7 @@ import sys
 import numpy as np
 import pytest
 
-from fidelity.lbm import runtime
+from fidelity.lbm import runtime, stepper
 from fidelity.lbm.boundary import Boundaries, Face
 from fidelity.lbm.lattice import D2Q9, D3Q19
 from fidelity.lbm.solver import LBMDivergenceError, LBMSolver
@@ -211,16 +211,19 @@ INPLACE_CASES = {
 
 
 @pytest.mark.parametrize("case", sorted(INPLACE_CASES))
-def test_inplace_streaming_matches_two_lattice(case):
+def test_inplace_streaming_matches_two_lattice(case, monkeypatch):
     """The in-place (AA) scheme gives the two-lattice sweep's flow to fp32 round-off in both of its storage
     phases: populations (hence density, velocity, momentum), the IB's unforced moments, and a window shift
-    taken in either phase (populations pushed out through the walls wait in the ghost layer)."""
+    taken in either phase (populations pushed out through the walls wait in the ghost layer). In 3-D the
+    in-place solver runs the serial-lines loop of large grids, the reference the flat loop."""
     shape, lattice, faces, offset = INPLACE_CASES[case]
     runs = {}
     for streaming in ("inplace", "two_lattice"):
+        monkeypatch.setattr(stepper, "SERIAL_MIN_LINES", 0 if streaming == "inplace" else 10**9)
         solver = LBMSolver(shape, lattice=lattice, nu=0.02, collision="bgk", smagorinsky=None,
                            boundaries=Boundaries(faces=faces), streaming=streaming)
         assert solver.inplace == (streaming == "inplace")
+        assert solver._stepper.serial == (streaming == "inplace" and len(shape) == 3)
         random_state(solver, seed=11)
         force = np.zeros(shape + (len(shape),), np.float32)
         force[(slice(4, 9),) + (slice(1, 4),) * (len(shape) - 1)] = 1e-3

@@ -8,12 +8,12 @@ so that solvers of one configuration reuse the compiled kernels. Lattice units t
 
 Lane layout: the populations are one ndarray of L-wide fp32 vectors indexed (parity, direction, j).
 Lane l of block b holds x = l * nb + b (nb = nx / L), so one loop iteration updates L cells along x with
-vector instructions and the periodic wrap in x is a lane rotation; j = (b * ny + y) * nz + z (3-D) or
-b * ny + y (2-D). The sweep is two flat parallel loops over (block, y[, z]): one over the cells that touch
-no face, one over the rest.
-Populations are stored shifted (g = f - w_i) and post-collision, with a ghost layer of one cell beyond
-each y/z face (x has none: it wraps in the lanes). Two streaming schemes share the pull and the boundary
-rules of boundary.py; `_read_post` / `_own_post` locate a post-collision population for either:
+vector instructions and the periodic wrap in x is a lane rotation; j = (b * ny' + y') * nz' + z' (3-D) or
+b * ny' + y' (2-D), where a non-periodic y/z axis has a ghost cell on each side (ny' = ny + 2, y' = y + 1).
+The sweep is two parallel loops: one over the cells that touch no face, one over the rest (one loop for a
+fully periodic grid); large 3-D grids on the CPU run z serially inside (`serial_lines`).
+Populations are stored shifted (g = f - w_i) and post-collision. Two streaming schemes share the pull and the boundary
+rules of boundary.py; `_stream_slip` and `_own_post` locate a post-collision population in either:
 
 - two-lattice: parity p holds post_k(x) in slot k of x; a step pulls from parity p, collides and writes
   parity 1 - p (its stores first read their cache lines: 1.5x the traffic of the in-place scheme).

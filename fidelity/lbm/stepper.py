@@ -12,8 +12,9 @@ vector instructions and the periodic wrap in x is a lane rotation; j = (b * ny' 
 b * ny' + y' (2-D), where a non-periodic y/z axis has a ghost cell on each side (ny' = ny + 2, y' = y + 1).
 The sweep is two parallel loops: one over the cells that touch no face, one over the rest (one loop for a
 fully periodic grid); large 3-D grids on the CPU run z serially inside (`serial_lines`).
-Populations are stored shifted (g = f - w_i) and post-collision. Two streaming schemes share the pull and the boundary
-rules of boundary.py; `_stream_slip` and `_own_post` locate a post-collision population in either:
+Populations are stored shifted (g = f - w_i) and post-collision. Two streaming schemes share the pull and
+the boundary rules of boundary.py; `_stream_slip` and `_own_post` locate a post-collision population in
+either:
 
 - two-lattice: parity p holds post_k(x) in slot k of x; a step pulls from parity p, collides and writes
   parity 1 - p (its stores first read their cache lines: 1.5x the traffic of the in-place scheme).

@@ -128,12 +128,12 @@ class LBMSolver:
         self.nb = shape[0] // self.L
         self.rest = shape[1:]
         self.ncb = self.nb * int(np.prod(self.rest))
-        self._ghosts = storage.ghost_layers(self.faces, dim)
-        self.nstore = storage.population_stride(shape, self.L, self._ghosts) - storage.PAD  # with ghosts
         self._stepper = st.get_stepper(lat, self.L, self.collision, self.smagorinsky > 0, self.faces,
                                        self.boundaries.ambient_rho, tuple(self.boundaries.ambient_u),
                                        self.body_force is not None, self.inplace,
                                        st.serial_lines(shape, self.L))
+        self._ghosts = self._stepper.ghosts
+        self.nstore = storage.population_stride(shape, self.L, self._ghosts) - storage.PAD  # with ghosts
 
         self.force = ti.Vector.field(dim, ti.f32, shape=shape)
         store = storage.acquire(self, self._stepper.key, self.L, lat.q, shape, self._ghosts)

@@ -60,6 +60,9 @@ def supports_inplace(faces: list) -> bool:
     return faces[0].kind in ("periodic", "far_field") and all(f.kind != "outflow" for f in faces)
 
 
+SERIAL_MIN_LINES = 1024
+
+
 def serial_lines(shape: tuple, lanes: int) -> bool:
     """Loop structure for a grid: serial lines along z (one parallel task per (block, y) row) for 3-D
     grids of at least SERIAL_MIN_LINES rows on the CPU, else one flat parallel loop over (block, row).
@@ -69,7 +72,6 @@ def serial_lines(shape: tuple, lanes: int) -> bool:
     return runtime.is_cpu() and len(shape) == 3 and (shape[0] // lanes) * shape[1] >= SERIAL_MIN_LINES
 
 
-SERIAL_MIN_LINES = 1024
 _CACHE: dict = {}
 
 
@@ -91,9 +93,7 @@ class Stepper:
 
     def __init__(self, lattice, lanes, collision, les, faces, ambient_rho, ambient_u, body_force, inplace,
                  serial):
-        if inplace and not supports_inplace(faces):
-            raise ValueError("in-place streaming needs periodic or far-field x faces and no outflow face")
-        self.inplace = inplace
+        self.inplace = inplace  # the solver checked supports_inplace
         lat = self.lattice = lattice
         self.opp = [int(o) for o in lattice.opposite]
         self.dim = dim = lat.dim
@@ -174,9 +174,7 @@ class Stepper:
         never need it)."""
         s = pos[a] - c
         if ti.static(c != 0 and wrap):
-            if ti.static(self.faces[2 * a].kind == "periodic"):
-                n = self._n(ip, a)
-                s = ti.select(s < 0, s + n, ti.select(s >= n, s - n, s))
+            s = self._wrap(ip, s, a, False)
         return s
 
     @ti.func
@@ -202,26 +200,32 @@ class Stepper:
         return ti.Vector([v[(lane + shift) % self.L] for lane in ti.static(range(self.L))])
 
     @ti.func
+    def _block(self, ip: ti.template(), b, d: ti.template()):
+        """(block holding x + d for the cells of block b, whether that crosses the wrap: then the lanes
+        shift by one, lane l of the cells meeting lane l + d of the block), d = -1, 0 or 1."""
+        nb = ip[I_NB]
+        res, wraps = b, False
+        if ti.static(d == 1):
+            res, wraps = ti.select(b < nb - 1, b + 1, 0), b == nb - 1
+        elif ti.static(d == -1):
+            res, wraps = ti.select(b > 0, b - 1, nb - 1), b == 0
+        return res, wraps
+
+    @ti.func
     def _read(self, f: ti.template(), ip: ti.template(), p, k, vec: ti.template(), cx: ti.template(), src):
         """Stored slot k of array p at location `src`: natural coordinates in point mode; in lane mode
         src[0] is the current block and the x shift -cx is applied as a block shift (lane rotation at the
         wrap). Rest coordinates may be -1 or n (the ghosts)."""
         r = [src[a] for a in ti.static(range(1, self.dim))]
-        nb = ip[I_NB]
         res = self._zero(vec)
         if ti.static(not vec):
-            xs = src[0]
+            nb, xs = ip[I_NB], src[0]
             res = ti.Vector([f[p, k, self._fidx(ip, xs % nb, r)][xs // nb]])
-        elif ti.static(cx == 0):
-            res = f[p, k, self._fidx(ip, src[0], r)]
-        elif ti.static(cx == 1):  # source x - 1: previous block, or the last block rotated by one lane
-            b = src[0]
-            v = f[p, k, self._fidx(ip, ti.select(b > 0, b - 1, nb - 1), r)]
-            res = ti.select(b > 0, v, self._rotate(v, -1))
-        else:  # source x + 1: next block, or the first block rotated by one lane
-            b = src[0]
-            v = f[p, k, self._fidx(ip, ti.select(b < nb - 1, b + 1, 0), r)]
-            res = ti.select(b < nb - 1, v, self._rotate(v, 1))
+        else:
+            b, wraps = self._block(ip, src[0], -cx)
+            res = f[p, k, self._fidx(ip, b, r)]
+            if ti.static(cx != 0):
+                res = ti.select(wraps, self._rotate(res, -cx), res)
         return res
 
     def _slot(self, ph, k: int) -> int:
@@ -398,27 +402,24 @@ class Stepper:
         """Collide the L cells of block b, row r, and store them: two-lattice, in parity 1 - p; in place,
         from STREAMED into the cells' own slots swapped, from SWAPPED pushed to slot i of x + c_i."""
         out = self._relax(ip, fp, g, drho, j, force, [self._lane_x(ip, b)] + r)
+        idx = self._fidx(ip, b, r)
         if ti.static(not self.inplace):
             for i in ti.static(range(self.lattice.q)):
-                f[1 - p, i, self._fidx(ip, b, r)] = out[i]
+                f[1 - p, i, idx] = out[i]
         elif ti.static(ph == STREAMED):
             for i in ti.static(range(self.lattice.q)):
-                f[p, self.opp[i], self._fidx(ip, b, r)] = out[i]
+                f[p, self.opp[i], idx] = out[i]
         else:
-            nb = ip[I_NB]
             for i in ti.static(range(self.lattice.q)):
                 ci = ti.static(self.cint[i])
                 # rows on a face push into the ghosts beyond it (or wrap, periodic)
                 loc = [r[a - 1] + ci[a] if ti.static(interior) else self._wrap(ip, r[a - 1] + ci[a], a, False)
                        for a in ti.static(range(1, self.dim))]
-                if ti.static(ci[0] == 0):
-                    f[p, i, self._fidx(ip, b, loc)] = out[i]
-                elif ti.static(ci[0] == 1):  # to x + 1: next block, or the first block rotated by one lane
-                    f[p, i, self._fidx(ip, ti.select(b < nb - 1, b + 1, 0), loc)] = ti.select(
-                        b < nb - 1, out[i], self._rotate(out[i], -1))
-                else:  # to x - 1: previous block, or the last block rotated by one lane
-                    f[p, i, self._fidx(ip, ti.select(b > 0, b - 1, nb - 1), loc)] = ti.select(
-                        b > 0, out[i], self._rotate(out[i], 1))
+                dest, wraps = self._block(ip, b, ci[0])
+                v = out[i]
+                if ti.static(ci[0] != 0):
+                    v = ti.select(wraps, self._rotate(v, -ci[0]), v)
+                f[p, i, self._fidx(ip, dest, loc)] = v
 
     @ti.func
     def _cell(self, f: ti.template(), fl: ti.template(), wall: ti.template(), ip: ti.template(),
@@ -491,14 +492,11 @@ class Stepper:
     @ti.func
     def _line(self, f: ti.template(), fl: ti.template(), wall: ti.template(), ip: ti.template(),
               fp: ti.template(), p, ph: ti.template(), b, y, lo, hi, interior: ti.template()):
-        """Update block b along the last axis from lo to hi, serially (3-D: row y, z in [lo, hi); 2-D:
-        y in [lo, hi)): consecutive rows, index arithmetic without divisions."""
+        """Update row (b, y) of a 3-D grid from z = lo to hi, serially: consecutive rows, index arithmetic
+        without divisions."""
         iv, fv = self._local(ip, N_IPARAMS, ti.i32), self._local(fp, N_FPARAMS, ti.f32)
-        for s in range(lo, hi):
-            if ti.static(self.dim == 3):
-                self._update(f, fl, wall, iv, fv, p, ph, b, y, s, False, interior)
-            else:
-                self._update(f, fl, wall, iv, fv, p, ph, b, s, 0, False, interior)
+        for z in range(lo, hi):
+            self._update(f, fl, wall, iv, fv, p, ph, b, y, z, False, interior)
 
     # The parallel loops are written in the kernels themselves: a loop inside a ti.func received its
     # scalar arguments through memory and ran a third slower.
@@ -523,7 +521,7 @@ class Stepper:
                 n2 = ti.max(ip[I_N2] - 2, 0)
         res = blocks * n1 * n2
         if ti.static(self.serial):
-            res = blocks * (n1 if ti.static(self.dim == 3) else 1)
+            res = blocks * n1
         return res
 
     @ti.func
@@ -533,10 +531,8 @@ class Stepper:
         lo = ti.static(1 if interior else 0)
         b0 = ti.static(self._b0() if interior else 0)
         n1, n2 = ip[I_N1] - 2 * lo, ip[I_N2] - 2 * lo
-        if ti.static(self.serial and self.dim == 3):
+        if ti.static(self.serial):
             self._line(f, fl, wall, ip, fp, p, ph, b0 + t // n1, lo + t % n1, lo, lo + n2, interior)
-        elif ti.static(self.serial):
-            self._line(f, fl, wall, ip, fp, p, ph, b0 + t, 0, lo, lo + n1, interior)
         else:
             iv, fv = self._local(ip, N_IPARAMS, ti.i32), self._local(fp, N_FPARAMS, ti.f32)
             mz = n2 if ti.static(self.dim == 3) else 1
@@ -636,8 +632,7 @@ class Stepper:
                             src[a] = self._wrap(ip, src[a], 0, True)
                 v = ti.cast(ti.static(self.g_ambient[self._slot(ph, k)]), ti.f32)
                 if inside:
-                    v = f[p, k, self._fidx(ip, src[0] % nb, [src[a] for a in ti.static(range(1, self.dim))])][
-                        src[0] // nb]
+                    v = self._read(f, ip, p, k, False, 0, [src[a] for a in ti.static(range(self.dim))])[0]
                 f[1 - p, k, self._fidx(ip, I[0] % nb, [I[a] for a in ti.static(range(1, self.dim))])][
                     I[0] // nb] = v
 

@@ -61,24 +61,6 @@ def _lane_count(nx: int, lanes: int | None) -> int:
     return next(n for n in (8, 4, 2, 1) if nx % n == 0)
 
 
-@ti.kernel
-def _gather_force(force: ti.template(), fl: ti.template(), nb: ti.i32, n1: ti.i32, n2: ti.i32,
-                  boxes: ti.types.ndarray()):
-    """Zero the lane-layout force array fl in the box boxes[0:dim], boxes[3:3 + dim] (the last box
-    copied), then copy force (natural layout) into fl in the box boxes[6:6 + dim], boxes[9:9 + dim]."""
-    for part in ti.static(range(2)):
-        for I in ti.grouped(ti.ndrange(*[(boxes[6 * part + a], boxes[6 * part + 3 + a])
-                                         for a in ti.static(range(force.n))])):
-            j = (I[0] % nb) * n1 + I[1]
-            if ti.static(force.n == 3):
-                j = j * n2 + I[2]
-            v = ti.Vector.zero(ti.f32, force.n)
-            if ti.static(part == 1):
-                v = force[I]
-            for a in ti.static(range(force.n)):
-                fl[a, j][I[0] // nb] = v[a]
-
-
 class LBMSolver:
     """Lattice-Boltzmann fluid in a box (lattice units).
 
@@ -165,7 +147,7 @@ class LBMSolver:
     def step(self, n: int = 1) -> None:
         """Advance n fused stream+collide steps with the current force field; checks divergence every
         `check_every` steps (raises LBMDivergenceError)."""
-        self._set_box(st.I_FLO, st.I_FHI, self._gather())
+        self._gather()
         for _ in range(int(n)):
             self._stepper.sweep(self._f, self._fl, self._wall, self._ip, self._fp, self._p, self._phase)
             if self.inplace:
@@ -333,18 +315,17 @@ class LBMSolver:
         hi = tuple(min(max(int(v), a), n) for v, a, n in zip(hi, lo, self.shape, strict=True))
         return lo, hi
 
-    def _gather(self) -> tuple[tuple[int, ...], tuple[int, ...]]:
+    def _gather(self) -> None:
         """Copy the force field inside force_box into the lane layout, zeroing first the box copied last
-        (one launch); returns the box."""
-        box = self._box(self.force_box) if self.force_box is not None else ((0,) * self.dim,) * 2
-        boxes = np.zeros(12, np.int32)
-        if self._gathered is not None:
-            boxes[0: self.dim], boxes[3: 3 + self.dim] = self._gathered
-        boxes[6: 6 + self.dim], boxes[9: 9 + self.dim] = box
-        if boxes.any():
-            _gather_force(self.force, self._fl, self.nb, *self._sizes(), boxes)
+        (one launch); the force box also tells the sweep which rows read the force."""
+        empty = ((0,) * self.dim,) * 2
+        box = self._box(self.force_box) if self.force_box is not None else empty
+        last = self._gathered if self._gathered not in (None, box) else empty  # a copy overwrites its box
+        self._set_box(st.I_GLO, st.I_GHI, last)
+        self._set_box(st.I_FLO, st.I_FHI, box)
+        if self._ip[st.I_FLO:].any():
+            self._stepper.gather_force(self.force, self._fl, self._ip)
         self._gathered = box
-        return box
 
     def _stored_shape(self) -> tuple[int, ...]:
         """Natural shape of the stored populations of one slot: the grid with its ghost layers."""
@@ -362,9 +343,6 @@ class LBMSolver:
             take = np.arange(self.shape[a]) + int(c[a])
             out = np.take(out, take + 1 if self._ghosts[a] else take % self.shape[a], axis=a)
         return out
-
-    def _sizes(self) -> tuple[int, int]:
-        return self.rest[0], self.rest[1] if self.dim == 3 else 1
 
     def _set_box(self, lo_slot: int, hi_slot: int, box) -> None:
         """Write box = (lo, hi) into the integer parameters at the given slots."""

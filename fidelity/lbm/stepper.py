@@ -40,9 +40,10 @@ from fidelity.lbm import runtime, storage
 from fidelity.lbm.collision import collide
 from fidelity.lbm.lattice import dot_c, moments, velocity
 
-# integer parameters: nb, n1, n2, then four corners of 3 entries: the moments box (box_moments) lo, hi and
-# the force box (sweep: rows that read the force) lo, hi
-I_NB, I_N1, I_N2, I_LO, I_HI, I_FLO, I_FHI, N_IPARAMS = 0, 1, 2, 3, 6, 9, 12, 15
+# integer parameters: nb, n1, n2, then six corners of 3 entries: the moments box (box_moments) lo, hi, the
+# force box (sweep: rows that read the force; gather_force: the box copied) lo, hi, and the box gathered
+# before it (gather_force: zeroed first) lo, hi
+I_NB, I_N1, I_N2, I_LO, I_HI, I_FLO, I_FHI, I_GLO, I_GHI, N_IPARAMS = 0, 1, 2, 3, 6, 9, 12, 15, 18, 21
 # float parameters: tau, Smagorinsky coefficient 18 sqrt(2) C^2, sponge strength, body force (3)
 F_TAU, F_SMAG, F_SPONGE, F_BODY, N_FPARAMS = 0, 1, 2, 3, 6
 # storage phases of the in-place scheme (module doc); the two-lattice scheme always passes STREAMED
@@ -422,11 +423,9 @@ class Stepper:
                 f[p, i, self._fidx(ip, dest, loc)] = v
 
     @ti.func
-    def _cell(self, f: ti.template(), fl: ti.template(), wall: ti.template(), ip: ti.template(),
-              fp: ti.template(), p, ph: ti.template(), b, r, xfaces: ti.template(), interior: ti.template()):
-        """Update the L cells of block b, row r (rest coordinates); interior: the row touches no y/z face.
-        With xfaces, the first lane of block 0 and the last of block nb - 1 take the x faces' rules, cell by
-        cell; without, x is treated as periodic (blocks that touch no x face)."""
+    def _pulled(self, f: ti.template(), wall: ti.template(), ip: ti.template(), p, ph: ti.template(), b, r,
+                xfaces: ti.template(), interior: ti.template()):
+        """Pre-collision populations (lane vectors) of the L cells of block b, row r (see _cell)."""
         nb = ip[I_NB]
         pos = [b] + r
         g = [self._pull(f, wall, ip, p, ph, i, True, pos, interior) for i in ti.static(range(self.lattice.q))]
@@ -440,6 +439,15 @@ class Stepper:
                     if ti.static(self.lattice.c[i][0] == -1):
                         g[i][self.L - 1] = self._pull(f, wall, ip, p, ph, i, False, [nb * self.L - 1] + r,
                                                       False)[0]
+        return g
+
+    @ti.func
+    def _cell(self, f: ti.template(), fl: ti.template(), wall: ti.template(), ip: ti.template(),
+              fp: ti.template(), p, ph: ti.template(), b, r, xfaces: ti.template(), interior: ti.template()):
+        """Update the L cells of block b, row r (rest coordinates); interior: the row touches no y/z face.
+        With xfaces, the first lane of block 0 and the last of block nb - 1 take the x faces' rules, cell by
+        cell; without, x is treated as periodic (blocks that touch no x face)."""
+        g = self._pulled(f, wall, ip, p, ph, b, r, xfaces, interior)
         drho, j = moments(self.lattice, g)
         if ti.static(self.has_body_force):
             self._collide_store(f, ip, fp, p, ph, b, r, g, drho, j, self._read_force(fl, ip, fp, b, r),
@@ -586,20 +594,64 @@ class Stepper:
             for t in range(self._boundary_tasks(ip)):
                 self._boundary_task(f, fl, wall, ip, fp, p, ph, t)
 
+    # ------------------------------------------------------------------------- boxes (IB moments, force)
+    # Cell by cell, one parallel task per (x, y) line of the box and z serial inside (an ndrange over a box
+    # with run-time bounds divides at every cell; lane mode would compute every block of the box's rows).
+    @ti.func
+    def _box_lines(self, ip: ti.template(), lo: ti.template(), hi: ti.template()):
+        """Lines (x, y) of box [ip[lo:], ip[hi:])."""
+        return ti.max(ip[hi] - ip[lo], 0) * ti.max(ip[hi + 1] - ip[lo + 1], 0)
+
+    @ti.func
+    def _box_line(self, ip: ti.template(), lo: ti.template(), hi: ti.template(), t):
+        """x, y and the z range (2-D: one pass) of line t of the box."""
+        my = ip[hi + 1] - ip[lo + 1]
+        z0, z1 = 0, 1
+        if ti.static(self.dim == 3):
+            z0, z1 = ip[lo + 2], ip[hi + 2]
+        return ip[lo] + t // my, ip[lo + 1] + t % my, z0, z1
+
+    @ti.func
+    def _rest(self, y, z):
+        """Rest coordinates of row (y, z): [y] in 2-D."""
+        return [y] if ti.static(self.dim == 2) else [y, z]
+
     @ti.kernel
     def box_moments(self, f: ti.template(), wall: ti.template(), rho_out: ti.template(),
                     vel_out: ti.template(), ip: ti.types.ndarray(), p: ti.i32, ph: ti.template()):
-        """rho and u = sum c f / rho (without force) of the populations the next step collides, cell by
-        cell (point mode) in the box [lo, hi) of ip, written to the natural fields rho_out/vel_out: a box
-        narrower than the grid costs only its own cells (a lane-mode sweep would touch every x block)."""
-        for I in ti.grouped(ti.ndrange(*[(ip[I_LO + a], ip[I_HI + a]) for a in ti.static(range(self.dim))])):
-            pos = [I[a] for a in ti.static(range(self.dim))]
-            g = [self._pull(f, wall, ip, p, ph, i, False, pos, False)[0]
-                 for i in ti.static(range(self.lattice.q))]
-            drho, j = moments(self.lattice, g)
-            u = velocity(j, drho)
-            rho_out[I] = 1.0 + drho
-            vel_out[I] = ti.Vector([u[a] for a in ti.static(range(self.dim))])
+        """rho and u = sum c f / rho (without force) of the populations the next step collides, in the box
+        [lo, hi) of ip, written to the natural fields rho_out/vel_out (only the box's cells)."""
+        for t in range(self._box_lines(ip, I_LO, I_HI)):
+            iv = self._local(ip, N_IPARAMS, ti.i32)
+            x, y, z0, z1 = self._box_line(iv, I_LO, I_HI, t)
+            for z in range(z0, z1):
+                pos = [x] + self._rest(y, z)
+                g = [self._pull(f, wall, iv, p, ph, i, False, pos, False)[0]
+                     for i in ti.static(range(self.lattice.q))]
+                drho, j = moments(self.lattice, g)
+                u = velocity(j, drho)
+                cell = ti.Vector(pos)
+                rho_out[cell] = 1.0 + drho
+                vel_out[cell] = ti.Vector([u[a] for a in ti.static(range(self.dim))])
+
+    @ti.kernel
+    def gather_force(self, force: ti.template(), fl: ti.template(), ip: ti.types.ndarray()):
+        """Lane-layout force array fl: zero in the box last gathered (I_GLO, I_GHI), then the natural field
+        `force` copied in the force box (I_FLO, I_FHI)."""
+        for part in ti.static(range(2)):
+            lo, hi = ti.static((I_GLO, I_GHI) if part == 0 else (I_FLO, I_FHI))
+            for t in range(self._box_lines(ip, lo, hi)):
+                iv = self._local(ip, N_IPARAMS, ti.i32)
+                x, y, z0, z1 = self._box_line(iv, lo, hi, t)
+                b, lane = x % iv[I_NB], x // iv[I_NB]
+                for z in range(z0, z1):
+                    r = self._rest(y, z)
+                    v = ti.Vector.zero(ti.f32, self.dim)
+                    if ti.static(part == 1):
+                        v = force[ti.Vector([x] + r)]
+                    idx = self._idx(iv, b, r)
+                    for a in ti.static(range(self.dim)):
+                        fl[a, idx][lane] = v[a]
 
     @ti.kernel
     def shift(self, f: ti.template(), ip: ti.types.ndarray(), p: ti.i32, ph: ti.template(),

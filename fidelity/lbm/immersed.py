@@ -7,10 +7,10 @@ per unit depth in 2-D) and torques lattice force × cells. Convert to SI with th
 
 One `apply()` before each `solver.step()` (Guo forcing, u = u* + F/(2ρ)):
   1. the solver writes ρ and u* = Σ c f / ρ into `rho`/`vel` on the box around the markers;
-  2. the force this IB wrote at the previous step is cleared (only the cells it wrote);
+  2. the force this IB wrote at the previous step is cleared (the box of its kernel support then);
   3. `iterations` times: interpolate u and ρ at the markers, ΔF_k = 2 ρ_k (U_k − u_k) ΔV_k,
      accumulate ΔF_k in the marker force and spread ΔF_k/(2ρ) into `vel` (multi-direct forcing);
-  4. the accumulated marker forces are spread into `force`, which the next step applies.
+     the last pass also spreads the accumulated marker forces into `force`, which the next step applies.
 The IB assumes it is the only writer of `force` inside its box. For speed, let the solver read the force
 only there: `solver.force_box = ib.box()` after each apply().
 
@@ -111,7 +111,6 @@ class ImmersedBoundary:
         dim, n, w = self.dim, self.n, self.width
         self._wdims = [w] * dim  # support node offsets: ti.ndrange(*self._wdims)
         self.base = ti.Vector.field(dim, ti.i32, n)          # lowest support node of each marker
-        self.spread_base = ti.Vector.field(dim, ti.i32, n)   # ... where the force was last spread
         self.phi = ti.Matrix.field(dim, w, ti.f32, n)        # 1-D kernel weights of the support nodes
         self.u_m = ti.Vector.field(dim, ti.f32, n)           # interpolated fluid velocity
         self.rho_m = ti.field(ti.f32, n)                     # interpolated density
@@ -120,8 +119,7 @@ class ImmersedBoundary:
         self.body_ids = markers.body_ids.copy()
         self._f_host = np.zeros((n, dim), np.float32)        # written by apply(): this apply's forces
         self._f_sum = np.zeros((n, dim))                     # summed over applies since take_force_sum()
-        self._box = None          # box of the last apply(), [lo, hi)
-        self._written = False     # force holds this IB's contribution from the last apply()
+        self._box = None          # box of the last apply(), [lo, hi): this IB's forces are there
         self.set_markers(markers.positions, velocities)
 
     @property
@@ -168,16 +166,21 @@ class ImmersedBoundary:
         """Compute this step's IB force into `solver.force` (call once before each solver.step())."""
         lo, hi = self.box()
         self.solver.compute_unforced_moments(lo, hi)
-        self._apply_kernel(self._pos32, self._vel32, self._w32, self._f_host, int(self._written))
+        self._apply_kernel(self._pos32, self._vel32, self._w32, self._f_host, self._last_box())
         self._f_sum += self._f_host
-        self._written = True
         self._box = self._support
 
     def clear(self) -> None:
         """Zero the force this IB spread at its last apply() and forget that apply (e.g. on a reset)."""
-        if self._written:
-            self._clear_kernel()
-        self._written, self._box = False, None
+        if self._box is not None:
+            self._clear_kernel(self._last_box())
+        self._box = None
+
+    def _last_box(self) -> np.ndarray:
+        """The box of the last apply() as (lo, hi) concatenated, int32; empty before the first."""
+        if self._box is None:
+            return np.zeros(2 * self.dim, np.int32)
+        return np.concatenate(self._box).astype(np.int32)
 
     def interpolate(self) -> tuple[np.ndarray, np.ndarray]:
         """Fluid velocity (n, dim) and density (n,) interpolated at the markers from `vel` and `rho` now."""
@@ -258,51 +261,58 @@ class ImmersedBoundary:
         self._interpolate(True)
 
     @ti.func
-    def _clear_spread(self, clear):
-        """If clear: zero the force field where this IB spread its last forces (order is irrelevant)."""
-        ti.loop_config(serialize=self._serial)
-        for k in range(self.n):
-            if clear:
-                b = self.spread_base[k]
-                for J in ti.static(ti.grouped(ti.ndrange(*self._wdims))):
-                    self.solver.force[b + J] = ti.Vector.zero(ti.f32, self.dim)
+    def _clear_box(self, box: ti.template()):
+        """Zero the force field in the box [box[:dim], box[dim:]) cells: one parallel task per line along the
+        last axis, which runs serially (contiguous cells, no division per cell)."""
+        d = ti.static(self.dim)
+        lines = 1
+        for a in ti.static(range(d - 1)):
+            lines *= ti.max(box[d + a] - box[a], 0)
+        for t in range(lines):
+            cell = ti.Vector.zero(ti.i32, d)
+            u = t
+            for a in ti.static(range(d - 2, -1, -1)):
+                n = box[d + a] - box[a]
+                cell[a] = box[a] + u % n
+                u //= n
+            for z in range(box[d - 1], box[2 * d - 1]):
+                cell[d - 1] = z
+                self.solver.force[cell] = ti.Vector.zero(ti.f32, d)
 
     @ti.kernel
-    def _clear_kernel(self):
-        self._clear_spread(1)
+    def _clear_kernel(self, box: ti.types.ndarray(dtype=ti.i32, ndim=1)):
+        self._clear_box(box)
 
     @ti.kernel
     def _apply_kernel(self, pos: _F32_2D, vel: _F32_2D, weight: ti.types.ndarray(dtype=ti.f32, ndim=1),
-                      out: _F32_2D, clear: ti.i32):
+                      out: _F32_2D, last: ti.types.ndarray(dtype=ti.i32, ndim=1)):
         """All of apply() after the moments, in one launch (launches cost ~0.1-0.2 ms each on CPU); the
         marker forces are written to `out` (host memory, zero-copy on CPU)."""
-        # 1. zero the force this IB spread at the previous apply()
-        self._clear_spread(clear)
+        # 1. zero the force this IB spread at the previous apply(): its box `last` (empty at the first)
+        self._clear_box(last)
         # 2. kernel weights at the new positions
         self._locate(pos)
-        # 3. multi-direct forcing: interpolate; ΔF = 2ρ(U − u)ΔV; vel += spread ΔF/(2ρ) (Guo: u = u* + F/2ρ)
+        # 3. multi-direct forcing: interpolate; ΔF = 2ρ(U − u)ΔV; vel += spread ΔF/(2ρ) (Guo: u = u* + F/2ρ);
+        #    the last pass also spreads the accumulated marker forces into the force field
         for it in ti.static(range(self.iterations)):
             self._interpolate(it == 0)  # rho does not change during apply(): interpolate it once
             ti.loop_config(serialize=self._serial)
             for k in range(self.n):
                 target = ti.Vector([vel[k, a] for a in ti.static(range(self.dim))])
                 df = 2.0 * self.rho_m[k] * (target - self.u_m[k]) * weight[k]
-                if ti.static(it == 0):
-                    self.f_m[k] = df
-                else:
-                    self.f_m[k] += df
+                f = df
+                if ti.static(it > 0):
+                    f += self.f_m[k]
+                self.f_m[k] = f
                 b, p = self.base[k], self.phi[k]
                 for J in ti.static(ti.grouped(ti.ndrange(*self._wdims))):
-                    self.solver.vel[b + J] += (self._delta(p, J) / (2.0 * self.solver.rho[b + J])) * df
-        # 4. spread the accumulated marker forces into the force field
-        ti.loop_config(serialize=self._serial)
-        for k in range(self.n):
-            b, p, f = self.base[k], self.phi[k], self.f_m[k]
-            self.spread_base[k] = b
-            for a in ti.static(range(self.dim)):
-                out[k, a] = f[a]
-            for J in ti.static(ti.grouped(ti.ndrange(*self._wdims))):
-                self.solver.force[b + J] += self._delta(p, J) * f
+                    d = self._delta(p, J)
+                    self.solver.vel[b + J] += (d / (2.0 * self.solver.rho[b + J])) * df
+                    if ti.static(it == self.iterations - 1):
+                        self.solver.force[b + J] += d * f
+                if ti.static(it == self.iterations - 1):
+                    for a in ti.static(range(self.dim)):
+                        out[k, a] = f[a]
 
 
 def _cross(a: np.ndarray, b: np.ndarray) -> np.ndarray:

@@ -5,9 +5,9 @@
     python bench/lbm_env_speed.py --preset gpu       # on a CUDA machine (Taichi arch "auto")
     python bench/lbm_env_speed.py --json             # last line: {"cpu": {"wall_per_physical_s": ...}, ...}
 
-Each preset: build the env, run one warm-up control step (JIT compile, offline cache), then time
-`--episodes` 1 s episodes (50 control steps each, default 3) of seeded uniformly random actions and report
-the median episode and the range (the shared VM's speed drifts by tens of per cent). The breakdown (wall
+Each preset: build the env, run one warm-up control step, a divergence check and a window shift (JIT
+compile, offline cache), then time `--episodes` 1 s episodes (50 control steps each, default 3) of seeded
+uniformly random actions and report the median episode and the range (the shared VM's speed drifts by tens of per cent). The breakdown (wall
 s per physical s) comes from the fidelity's own clocks: "lbm" (force copy, stream/collide steps), "ib"
 (marker update, moments, immersed boundary forcing, force readout), "mujoco" (mj_forward, mj_step),
 "python" (surface pose, window, wrenches and the rest of the coupling); "env" is what the env and task
@@ -54,7 +54,10 @@ def measure(preset: str, lattice: str, episodes: int = 3, seed: int = 0) -> dict
     physics = env.unwrapped.physics
     rng = np.random.default_rng(seed)
     env.reset(seed=seed)
-    env.step(rng.uniform(-1, 1, 5).astype(np.float32))  # compile
+    env.step(rng.uniform(-1, 1, 5).astype(np.float32))  # compile the step's kernels,
+    physics.solver.check()  # the divergence check and the window shift, which episodes call later
+    for sign in (1, -1):  # (the next reset re-initializes the fluid)
+        physics.solver.shift((sign,) + (0,) * (physics.dim - 1))
     runs = sorted((episode(env, rng, seed + k) for k in range(episodes)),
                   key=lambda r: r["wall_per_physical_s"])
     out = dict(runs[len(runs) // 2])  # the median episode

@@ -16,10 +16,15 @@ from fidelity.lbm.solver import LBMDivergenceError, LBMSolver
 runtime.init("cpu")
 
 
-def reference_step(lat, f, tau, force):
-    """One periodic pull-stream + BGK + Guo step in float64 numpy (unshifted populations)."""
+def reference_step(lat, f, tau, force, far_x=False):
+    """One periodic pull-stream + BGK + Guo step in float64 numpy (unshifted populations); far_x: the x
+    faces are far-field (populations entering through them are those of rest at density 1)."""
     axes = tuple(range(lat.dim))
     f = np.stack([np.roll(f[i], shift=tuple(lat.c[i]), axis=axes) for i in range(lat.q)])
+    if far_x:
+        for i in range(lat.q):
+            if lat.c[i][0] != 0:
+                f[i][0 if lat.c[i][0] > 0 else -1] = lat.w[i]
     c = lat.c.astype(float)
     rho = f.sum(0)
     u = (np.einsum("qd,q...->...d", c, f) + 0.5 * force) / rho[..., None]
@@ -36,17 +41,21 @@ def random_state(solver, seed=0, du=0.02, drho=0.01):
     solver.initialize(1 + drho * rng.standard_normal(solver.shape), vel)
 
 
+@pytest.mark.parametrize("x_faces", ["periodic", "far_field"])
 @pytest.mark.parametrize("lattice,shape", [("D2Q9", (16, 6)), ("D3Q19", (16, 6, 5))])
-def test_periodic_bgk_with_force_matches_numpy_reference(lattice, shape):
+def test_periodic_bgk_with_force_matches_numpy_reference(lattice, shape, x_faces):
+    """Also with far-field x faces: set by lane masks on the rows away from the y/z faces, cell by cell on
+    the others."""
     lat = {"D2Q9": D2Q9, "D3Q19": D3Q19}[lattice]
-    solver = LBMSolver(shape, lattice=lattice, nu=0.05, collision="bgk", smagorinsky=None)
+    solver = LBMSolver(shape, lattice=lattice, nu=0.05, collision="bgk", smagorinsky=None,
+                       boundaries=Boundaries(faces={"x-": x_faces, "x+": x_faces}))
     random_state(solver)
     force = (1e-3 * np.random.default_rng(3).standard_normal(shape + (lat.dim,))).astype(np.float32)
     solver.force.from_numpy(force)
     f = solver.populations()
     solver.step(3)
     for _ in range(3):
-        f = reference_step(lat, f, solver.tau, force.astype(np.float64))
+        f = reference_step(lat, f, solver.tau, force.astype(np.float64), far_x=x_faces == "far_field")
     assert np.abs(solver.populations() - f).max() < 2e-7
     assert solver.steps == 3
 

@@ -7,12 +7,12 @@
 
 Each preset: build the env, run one warm-up control step, a divergence check and a window shift (JIT
 compile, offline cache), then time `--episodes` 1 s episodes (50 control steps each, default 3) of seeded
-uniformly random actions and report the median episode and the range (the shared VM's speed drifts by tens of per cent). The breakdown (wall
-s per physical s) comes from the fidelity's own clocks: "lbm" (force copy, stream/collide steps), "ib"
-(marker update, moments, immersed boundary forcing, force readout), "mujoco" (mj_forward, mj_step),
-"python" (surface pose, window, wrenches and the rest of the coupling); "env" is what the env and task
-add on top. On a GPU, kernel launches are asynchronous, so there the split between lbm and ib is
-indicative only.
+uniformly random actions and report the median episode and the range (the shared VM's speed drifts by
+tens of per cent). The breakdown (wall s per physical s) comes from the fidelity's own clocks: "lbm" (force
+copy, stream/collide steps), "ib" (marker update, moments, immersed boundary forcing, force readout),
+"mujoco" (mj_forward, mj_step), "python" (surface pose, window, wrenches and the rest of the coupling);
+"env" is what the env and task add on top. On a GPU, kernel launches are asynchronous, so there the split
+between lbm and ib is indicative only.
 """
 
 from __future__ import annotations

@@ -30,6 +30,7 @@ import taichi as ti
 
 from fidelity.lbm import runtime
 from fidelity.lbm.geometry import MarkerSet
+from fidelity.lbm.stepper import box_line, box_lines
 
 KERNEL_WIDTH = {"roma3": 3, "peskin4": 4}  # support in cells per direction
 
@@ -262,22 +263,12 @@ class ImmersedBoundary:
 
     @ti.func
     def _clear_box(self, box: ti.template()):
-        """Zero the force field in the box [box[:dim], box[dim:]) cells: one parallel task per line along the
-        last axis, which runs serially (contiguous cells, no division per cell)."""
-        d = ti.static(self.dim)
-        lines = 1
-        for a in ti.static(range(d - 1)):
-            lines *= ti.max(box[d + a] - box[a], 0)
-        for t in range(lines):
-            cell = ti.Vector.zero(ti.i32, d)
-            u = t
-            for a in ti.static(range(d - 2, -1, -1)):
-                n = box[d + a] - box[a]
-                cell[a] = box[a] + u % n
-                u //= n
-            for z in range(box[d - 1], box[2 * d - 1]):
-                cell[d - 1] = z
-                self.solver.force[cell] = ti.Vector.zero(ti.f32, d)
+        """Zero the force field in the box [box[:dim], box[dim:]) (cells; walked as in stepper.box_lines)."""
+        for t in range(box_lines(box, 0, self.dim)):
+            x, y, z0, z1 = box_line(box, 0, self.dim, self.dim, t)
+            for z in range(z0, z1):
+                cell = ti.Vector([x, y] if ti.static(self.dim == 2) else [x, y, z])
+                self.solver.force[cell] = ti.Vector.zero(ti.f32, self.dim)
 
     @ti.kernel
     def _clear_kernel(self, box: ti.types.ndarray(dtype=ti.i32, ndim=1)):

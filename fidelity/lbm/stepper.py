@@ -75,6 +75,25 @@ def serial_lines(shape: tuple, lanes: int) -> bool:
     return runtime.is_cpu() and len(shape) == 3 and (shape[0] // lanes) * shape[1] >= SERIAL_MIN_LINES
 
 
+# Boxes narrower than the grid (IB moments, force copy and clear) are walked cell by cell, one parallel
+# task per (x, y) line and z serial inside: an ndrange over a box with run-time bounds divides at every cell
+# (0.45 against 0.08 ms to write a 27^3 box), and lane mode would compute every block of the box's rows.
+@ti.func
+def box_lines(box: ti.template(), lo: ti.template(), hi: ti.template()):
+    """Parallel tasks over the box [box[lo:lo + dim], box[hi:hi + dim]): its (x, y) lines (2-D: cells)."""
+    return ti.max(box[hi] - box[lo], 0) * ti.max(box[hi + 1] - box[lo + 1], 0)
+
+
+@ti.func
+def box_line(box: ti.template(), lo: ti.template(), hi: ti.template(), dim: ti.template(), t):
+    """x, y of task t of box_lines and the z range it covers (2-D: one pass)."""
+    my = box[hi + 1] - box[lo + 1]
+    z0, z1 = 0, 1
+    if ti.static(dim == 3):
+        z0, z1 = box[lo + 2], box[hi + 2]
+    return box[lo] + t // my, box[lo + 1] + t % my, z0, z1
+
+
 _CACHE: dict = {}
 
 
@@ -608,22 +627,6 @@ class Stepper:
                 self._boundary_task(f, fl, wall, ip, fp, p, ph, t)
 
     # ------------------------------------------------------------------------- boxes (IB moments, force)
-    # Cell by cell, one parallel task per (x, y) line of the box and z serial inside (an ndrange over a box
-    # with run-time bounds divides at every cell; lane mode would compute every block of the box's rows).
-    @ti.func
-    def _box_lines(self, ip: ti.template(), lo: ti.template(), hi: ti.template()):
-        """Lines (x, y) of box [ip[lo:], ip[hi:])."""
-        return ti.max(ip[hi] - ip[lo], 0) * ti.max(ip[hi + 1] - ip[lo + 1], 0)
-
-    @ti.func
-    def _box_line(self, ip: ti.template(), lo: ti.template(), hi: ti.template(), t):
-        """x, y and the z range (2-D: one pass) of line t of the box."""
-        my = ip[hi + 1] - ip[lo + 1]
-        z0, z1 = 0, 1
-        if ti.static(self.dim == 3):
-            z0, z1 = ip[lo + 2], ip[hi + 2]
-        return ip[lo] + t // my, ip[lo + 1] + t % my, z0, z1
-
     @ti.func
     def _rest(self, y, z):
         """Rest coordinates of row (y, z): [y] in 2-D."""
@@ -634,9 +637,9 @@ class Stepper:
                     vel_out: ti.template(), ip: ti.types.ndarray(), p: ti.i32, ph: ti.template()):
         """rho and u = sum c f / rho (without force) of the populations the next step collides, in the box
         [lo, hi) of ip, written to the natural fields rho_out/vel_out (only the box's cells)."""
-        for t in range(self._box_lines(ip, I_LO, I_HI)):
+        for t in range(box_lines(ip, I_LO, I_HI)):
             iv = self._local(ip, N_IPARAMS, ti.i32)
-            x, y, z0, z1 = self._box_line(iv, I_LO, I_HI, t)
+            x, y, z0, z1 = box_line(iv, I_LO, I_HI, self.dim, t)
             for z in range(z0, z1):
                 pos = [x] + self._rest(y, z)
                 g = [self._pull(f, wall, iv, p, ph, i, False, pos, False)[0]
@@ -653,9 +656,9 @@ class Stepper:
         `force` copied in the force box (I_FLO, I_FHI)."""
         for part in ti.static(range(2)):
             lo, hi = ti.static((I_GLO, I_GHI) if part == 0 else (I_FLO, I_FHI))
-            for t in range(self._box_lines(ip, lo, hi)):
+            for t in range(box_lines(ip, lo, hi)):
                 iv = self._local(ip, N_IPARAMS, ti.i32)
-                x, y, z0, z1 = self._box_line(iv, lo, hi, t)
+                x, y, z0, z1 = box_line(iv, lo, hi, self.dim, t)
                 b, lane = x % iv[I_NB], x // iv[I_NB]
                 for z in range(z0, z1):
                     r = self._rest(y, z)

@@ -30,11 +30,6 @@ def check_operator(name: str) -> str:
     return name
 
 
-def needs_stress(op: str, les: bool) -> bool:
-    """Whether the update needs the non-equilibrium stress Pi (regularization or LES)."""
-    return op != "bgk" or les
-
-
 def _pairs(dim: int) -> list[tuple[int, int]]:
     return [(a, b) for a in range(dim) for b in range(a, dim)]
 
@@ -44,6 +39,62 @@ def _triples(dim: int) -> list[tuple[int, int, int, int]]:
     pairs = _pairs(dim)
     return [(a, b, pairs.index((min(a, b), max(a, b))), pairs.index((a, a)))
             for a in range(dim) for b in range(dim) if a != b]
+
+
+def n_moments(dim: int) -> int:
+    """Values describing a cell up to second order: drho, u (dim), the stress Pi (dim (dim + 1) / 2)."""
+    return 1 + dim + len(_pairs(dim))
+
+
+@ti.func
+def stress(lat: ti.template(), g, drho, u):
+    """Non-equilibrium stress Pi_ab = sum c_a c_b g - rho u_a u_b - (drho / 3) delta_ab of shifted
+    populations g, as a list over the pairs a <= b (xx, xy[, xz], yy[, yz, zz])."""
+    pairs = ti.static(_pairs(lat.dim))
+    pi = [drho * 0.0 for _ in ti.static(pairs)]
+    for k in ti.static(range(len(pairs))):
+        a, b = ti.static(pairs[k])
+        for i in ti.static(range(lat.q)):
+            cc = ti.static(int(lat.c[i][a] * lat.c[i][b]))
+            if ti.static(cc == 1):
+                pi[k] += g[i]
+            elif ti.static(cc == -1):
+                pi[k] -= g[i]
+        uab = u[a] * u[b]
+        pi[k] -= uab + drho * uab
+        if ti.static(a == b):
+            pi[k] -= (1.0 / 3.0) * drho
+    return pi
+
+
+@ti.func
+def hermite2(lat: ti.template(), i: ti.template(), pi):
+    """H_i : Pi = sum_ab (c_ia c_ib - delta_ab / 3) Pi_ab for the stress list pi (pairs a <= b)."""
+    pairs = ti.static(_pairs(lat.dim))
+    proj = pi[0] * 0.0
+    for k in ti.static(range(len(pairs))):
+        a, b = ti.static(pairs[k])
+        h = ti.static(float(lat.c[i][a] * lat.c[i][b]) - (1.0 / 3.0 if a == b else 0.0))
+        if ti.static(h != 0.0):
+            proj += (h * (1.0 if a == b else 2.0)) * pi[k]
+    return proj
+
+
+@ti.func
+def stress_norm(lat: ti.template(), pi):
+    """|Pi| = sqrt(Pi : Pi) of the stress list pi (pairs a <= b)."""
+    pairs = ti.static(_pairs(lat.dim))
+    norm2 = pi[0] * 0.0
+    for k in ti.static(range(len(pairs))):
+        a, b = ti.static(pairs[k])
+        norm2 += pi[k] * pi[k] * (1.0 if a == b else 2.0)
+    return ti.sqrt(norm2)
+
+
+@ti.func
+def les_tau(lat: ti.template(), pi, drho, tau0, les_coef):
+    """Smagorinsky relaxation time of a cell with stress pi (Hou et al. 1996, module doc)."""
+    return 0.5 * (tau0 + ti.sqrt(tau0 * tau0 + les_coef * stress_norm(lat, pi) / (1.0 + drho)))
 
 
 @ti.func
@@ -58,29 +109,10 @@ def collide(lat: ti.template(), op: ti.template(), les: ti.template(), g, drho, 
     non-equilibrium list (fewer live vectors, no register spills).
     """
     geq = equilibrium(lat, drho, u)
-    pairs = ti.static(_pairs(lat.dim))
-    pi = [drho * 0.0 for _ in ti.static(pairs)]
-    if ti.static(needs_stress(op, les)):
-        for k in ti.static(range(len(pairs))):
-            a, b = ti.static(pairs[k])
-            for i in ti.static(range(lat.q)):
-                cc = ti.static(int(lat.c[i][a] * lat.c[i][b]))
-                if ti.static(cc == 1):
-                    pi[k] += g[i]
-                elif ti.static(cc == -1):
-                    pi[k] -= g[i]
-            uab = u[a] * u[b]
-            pi[k] -= uab + drho * uab
-            if ti.static(a == b):
-                pi[k] -= (1.0 / 3.0) * drho
+    pi = stress(lat, g, drho, u)  # unused by BGK without LES: the compiler drops it
     omega = drho * 0.0 + 1.0 / tau0
     if ti.static(les):
-        norm2 = pi[0] * 0.0
-        for k in ti.static(range(len(pairs))):
-            a, b = ti.static(pairs[k])
-            norm2 += pi[k] * pi[k] * (1.0 if a == b else 2.0)
-        tau = 0.5 * (tau0 + ti.sqrt(tau0 * tau0 + les_coef * ti.sqrt(norm2) / (1.0 + drho)))
-        omega = 1.0 / tau
+        omega = 1.0 / les_tau(lat, pi, drho, tau0, les_coef)
     triples = ti.static(_triples(lat.dim) if op == "recursive" else [])
     a3neq = [pi[t[2]] * u[t[0]] * 2.0 + pi[t[3]] * u[t[1]] for t in ti.static(triples)]
     a3eq = [u[t[0]] * u[t[0]] * u[t[1]] * (1.0 + drho) for t in ti.static(triples)]
@@ -89,12 +121,7 @@ def collide(lat: ti.template(), op: ti.template(), les: ti.template(), g, drho, 
         if ti.static(op == "bgk"):
             out[i] = g[i] - omega * (g[i] - geq[i])
         else:
-            proj = drho * 0.0
-            for k in ti.static(range(len(pairs))):
-                a, b = ti.static(pairs[k])
-                h = ti.static(float(lat.c[i][a] * lat.c[i][b]) - (1.0 / 3.0 if a == b else 0.0))
-                if ti.static(h != 0.0):
-                    proj += (h * (1.0 if a == b else 2.0)) * pi[k]
+            proj = hermite2(lat, i, pi)
             if ti.static(len(force) > 0):  # first-order part of f_neq: sum c f_neq = -F/2 (Guo)
                 proj -= (1.0 / 3.0) * dot_c(lat, i, force)
             eq3 = drho * 0.0

@@ -21,7 +21,7 @@ import taichi as ti
 from fidelity.lbm import boundary as bc
 from fidelity.lbm import runtime, storage
 from fidelity.lbm import stepper as st
-from fidelity.lbm.collision import check_operator
+from fidelity.lbm.collision import check_operator, n_moments
 from fidelity.lbm.lattice import get_lattice
 
 
@@ -119,6 +119,7 @@ class LBMSolver:
 
         self.force = ti.Vector.field(dim, ti.f32, shape=shape)
         store = storage.acquire(self, self._stepper.key, self.L, lat.q, shape, self._ghosts)
+        self._store = store
         self._f, self._fl, self._wall = store.f, store.fl, store.wall  # populations, force used, walls
         self.rho, self.vel = store.rho_buf, store.vel_buf  # pooled: at least `shape`, cells beyond unused
         self._stat = ti.ndarray(ti.f32, shape=(1,))
@@ -178,6 +179,22 @@ class LBMSolver:
         if all(h > low for low, h in zip(*box, strict=True)):
             self._set_box(st.I_LO, st.I_HI, box)
             self._stepper.box_moments(self._f, self._wall, self.rho, self.vel, self._ip, self._p, self._phase)
+
+    @property
+    def state(self):
+        """Natural field (STATE_SLOTS, *shape) of cell states (drho, u, Pi; collision.n_moments values)
+        that read_state fills and write_state imposes (created on first use; cells beyond shape unused)."""
+        return storage.state_field(self._store, n_moments(self.dim))
+
+    def read_state(self, box: np.ndarray, slot: int) -> None:
+        """state[slot, pos] = (drho, u, Pi) of the populations the next step collides, without force, at
+        the cells pos of the hollow box `box` (stepper.hollow_box)."""
+        self._stepper.read_state(self._f, self._wall, self.state, self._ip, box, self._p, self._phase, slot)
+
+    def write_state(self, box: np.ndarray, slot: int) -> None:
+        """Overwrite the stored populations of the cells of the hollow box `box` with the collision of the
+        pre-collision states state[slot, pos] (regularized reconstruction, no force)."""
+        self._stepper.write_state(self._f, self.state, self._ip, self._fp, box, self._p, self._phase, slot)
 
     def initialize(self, rho: np.ndarray | float = 1.0, vel: np.ndarray | None = None) -> None:
         """Set every cell to the equilibrium of density rho (scalar or array of `shape`) and velocity vel

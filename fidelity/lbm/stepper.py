@@ -35,12 +35,13 @@ blocks 0 and nb - 1 of those rows run in the interior loop (the env's window swe
 
 import math
 
+import numpy as np
 import taichi as ti
 
 from fidelity.lbm import boundary as bc
 from fidelity.lbm import runtime, storage
-from fidelity.lbm.collision import collide
-from fidelity.lbm.lattice import dot_c, moments, velocity
+from fidelity.lbm.collision import collide, hermite2, stress
+from fidelity.lbm.lattice import dot_c, equilibrium, moments, velocity
 
 # integer parameters: nb, n1, n2, then six corners of 3 entries: the moments box (box_moments) lo, hi, the
 # force box (sweep: rows that read the force; gather_force: the box copied) lo, hi, and the box gathered
@@ -92,6 +93,49 @@ def box_line(box: ti.template(), lo: ti.template(), hi: ti.template(), dim: ti.t
     if ti.static(dim == 3):
         z0, z1 = box[lo + 2], box[hi + 2]
     return box[lo] + t // my, box[lo + 1] + t % my, z0, z1
+
+
+# Hollow boxes (grid refinement: a level's interface shell, a coarse grid's cells under a finer one), as an
+# int32 parameter array of N_BPARAMS: the box [B_LO, B_HI) minus the inner box [B_ILO, B_IHI) (empty inner
+# box: the whole box), in box coordinates X; the cells visited are pos = B_OFF + B_STRIDE X (a stride of 2
+# walks a fine grid's nodes that coincide with coarse ones). Walked as box_lines, z serial.
+B_LO, B_HI, B_ILO, B_IHI, B_OFF, B_STRIDE, N_BPARAMS = 0, 3, 6, 9, 12, 15, 16
+
+
+def hollow_box(lo, hi, inner_lo=None, inner_hi=None, offset=None, stride: int = 1):
+    """The parameter array of a hollow box (see B_LO): corners as sequences of dim ints (missing z: 0)."""
+    out = np.zeros(N_BPARAMS, np.int32)
+    for slot, v in ((B_LO, lo), (B_HI, hi), (B_ILO, inner_lo), (B_IHI, inner_hi), (B_OFF, offset)):
+        if v is not None:
+            v = np.asarray(v, dtype=np.int64).reshape(-1)
+            out[slot: slot + v.size] = v
+    out[B_STRIDE] = stride
+    return out
+
+
+@ti.func
+def hollow_segments(box: ti.template(), dim: ti.template(), x, y):
+    """z ranges [z0, z1) and [z2, z3) of line (x, y) of a hollow box that lie outside its inner box
+    (2-D: the cell itself, [0, 1), or nothing)."""
+    inside = box[B_ILO] <= x and x < box[B_IHI] and box[B_ILO + 1] <= y and y < box[B_IHI + 1]
+    z0, z1, z2, z3 = 0, 1, 1, 1
+    if ti.static(dim == 3):
+        z0, z3 = box[B_LO + 2], box[B_HI + 2]
+        z1, z2 = z3, z3
+        if inside:
+            z1 = ti.max(ti.min(box[B_ILO + 2], z3), z0)
+            z2 = ti.min(ti.max(box[B_IHI + 2], z1), z3)
+    elif inside:
+        z1 = 0
+    return z0, z1, z2, z3
+
+
+@ti.func
+def hollow_cell(box: ti.template(), dim: ti.template(), x, y, z0, z1, z2, s):
+    """Cell pos = B_OFF + B_STRIDE X (list of dim) of the s-th z of line (x, y) (hollow_segments)."""
+    z = ti.select(s < z1 - z0, z0 + s, z2 + s - (z1 - z0))
+    X = [x, y, z]
+    return [box[B_OFF + a] + box[B_STRIDE] * X[a] for a in ti.static(range(dim))]
 
 
 _CACHE: dict = {}
@@ -255,21 +299,33 @@ class Stepper:
         """Slot holding post_k at its own cell: opp(k) in the SWAPPED phase, else k (compile time)."""
         return self.opp[k] if self.inplace and ph == SWAPPED else k
 
+    def _post_cx(self, ph, k: int) -> int:
+        """x shift at which `_read` finds post_k of a cell (compile time): -c_kx in the STREAMED phase."""
+        return -self.cint[k][0] if self.inplace and ph == STREAMED else 0
+
+    @ti.func
+    def _post_coord(self, ip: ti.template(), s, a: ti.template(), c: ti.template(), vec: ti.template()):
+        """Coordinate s + c along axis a, wrapped where the layout wraps (lane mode: x is left to the block
+        shift of `_read`)."""
+        res = s
+        if ti.static(c != 0 and not (vec and a == 0)):
+            res = self._wrap(ip, s + c, a, a == 0)
+        return res
+
+    @ti.func
+    def _post_loc(self, ip: ti.template(), ph: ti.template(), k: ti.template(), vec: ti.template(), pos):
+        """Where post_k of the cell(s) pos is stored, in slot _slot(ph, k): pos itself, or pos + c_k in the
+        STREAMED phase (a neighbour, or the ghost beyond a wall it was pushed through; lane mode: the x
+        part is the block shift _post_cx)."""
+        ck = ti.static(self.cint[k] if self.inplace and ph == STREAMED else [0] * self.dim)
+        return [self._post_coord(ip, pos[a], a, ck[a], vec) for a in ti.static(range(self.dim))]
+
     @ti.func
     def _own_post(self, f: ti.template(), ip: ti.template(), p, ph: ti.template(), k: ti.template(),
                   vec: ti.template(), pos):
-        """Post-collision population k of the cell(s) pos themselves (for the wall rules). STREAMED keeps
-        it at pos + c_k: a neighbour's slot, or the ghost beyond a wall it was pushed through."""
-        res = self._zero(vec)
-        if ti.static(self.inplace and ph == STREAMED):
-            ck = ti.static(self.cint[k])
-            loc = [pos[0]] + [self._wrap(ip, pos[a] + ck[a], a, False) for a in ti.static(range(1, self.dim))]
-            if ti.static(not vec):
-                loc[0] = self._wrap(ip, pos[0] + ck[0], 0, True)
-            res = self._read(f, ip, p, k, vec, -ck[0], loc)
-        else:
-            res = self._read(f, ip, p, ti.static(self._slot(ph, k)), vec, 0, pos)
-        return res
+        """Post-collision population k of the cell(s) pos themselves (for the wall rules)."""
+        return self._read(f, ip, p, ti.static(self._slot(ph, k)), vec, ti.static(self._post_cx(ph, k)),
+                          self._post_loc(ip, ph, k, vec, pos))
 
     @ti.func
     def _pull(self, f: ti.template(), wall: ti.template(), ip: ti.template(), p, ph: ti.template(),
@@ -668,6 +724,58 @@ class Stepper:
                     idx = self._idx(iv, b, r)
                     for a in ti.static(range(self.dim)):
                         fl[a, idx][lane] = v[a]
+
+    @ti.func
+    def _write(self, f: ti.template(), ip: ti.template(), p, k: ti.template(), pos, v):
+        """Store the scalar v in slot k of array p at natural coordinates pos (rest ones may be ghosts)."""
+        nb, xs = ip[I_NB], pos[0]
+        f[p, k, self._fidx(ip, xs % nb, [pos[a] for a in ti.static(range(1, self.dim))])][xs // nb] = v
+
+    @ti.kernel
+    def read_state(self, f: ti.template(), wall: ti.template(), out: ti.template(), ip: ti.types.ndarray(),
+                   box: ti.types.ndarray(), p: ti.i32, ph: ti.template(), slot: ti.i32):
+        """out[slot, pos] = (drho, u, Pi) of the populations the next step collides (streamed with the
+        boundary rules, without force: u = sum c f / rho, Pi = collision.stress) at the cells pos of the
+        hollow box `box` (B_LO)."""
+        for t in range(box_lines(box, B_LO, B_HI)):
+            iv, bv = self._local(ip, N_IPARAMS, ti.i32), self._local(box, N_BPARAMS, ti.i32)
+            x, y, _, _ = box_line(bv, B_LO, B_HI, self.dim, t)
+            z0, z1, z2, z3 = hollow_segments(bv, self.dim, x, y)
+            for s in range(z1 - z0 + z3 - z2):
+                pos = hollow_cell(bv, self.dim, x, y, z0, z1, z2, s)
+                g = [self._pull(f, wall, iv, p, ph, i, False, pos, False)[0]
+                     for i in ti.static(range(self.lattice.q))]
+                drho, j = moments(self.lattice, g)
+                u = velocity(j, drho)
+                pi = stress(self.lattice, g, drho, u)
+                out[ti.Vector([slot] + pos)] = ti.Vector([drho] + u + pi)
+
+    @ti.kernel
+    def write_state(self, f: ti.template(), src: ti.template(), ip: ti.types.ndarray(),
+                    fp: ti.types.ndarray(), box: ti.types.ndarray(), p: ti.i32, ph: ti.template(),
+                    slot: ti.i32):
+        """Overwrite the stored populations of the cells pos of the hollow box `box` (B_LO) with those the
+        sweep would store for a cell whose pre-collision state is src[slot, pos] = (drho, u, Pi): the
+        regularized populations g = g_eq + 4.5 w H:Pi, collided (no force) and stored in phase ph."""
+        for t in range(box_lines(box, B_LO, B_HI)):
+            iv, bv = self._local(ip, N_IPARAMS, ti.i32), self._local(box, N_BPARAMS, ti.i32)
+            fv = self._local(fp, N_FPARAMS, ti.f32)
+            x, y, _, _ = box_line(bv, B_LO, B_HI, self.dim, t)
+            z0, z1, z2, z3 = hollow_segments(bv, self.dim, x, y)
+            for s in range(z1 - z0 + z3 - z2):
+                pos = hollow_cell(bv, self.dim, x, y, z0, z1, z2, s)
+                m = src[ti.Vector([slot] + pos)]
+                drho = m[0]
+                u = [m[1 + a] for a in ti.static(range(self.dim))]
+                pi = [m[1 + self.dim + k] for k in ti.static(range(m.n - 1 - self.dim))]
+                geq = equilibrium(self.lattice, drho, u)
+                g = [geq[i] + ti.static(4.5 * float(self.lattice.w[i])) * hermite2(self.lattice, i, pi)
+                     for i in ti.static(range(self.lattice.q))]
+                j = [u[a] + drho * u[a] for a in ti.static(range(self.dim))]
+                out = self._relax(iv, fv, g, drho, j, [], pos)
+                for k in ti.static(range(self.lattice.q)):
+                    self._write(f, iv, p, ti.static(self._slot(ph, k)), self._post_loc(iv, ph, k, False, pos),
+                                out[k])
 
     @ti.kernel
     def shift(self, f: ti.template(), ip: ti.types.ndarray(), p: ti.i32, ph: ti.template(),

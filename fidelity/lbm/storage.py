@@ -15,6 +15,7 @@ import numpy as np
 import taichi as ti
 
 MIN_CELLS = 1 << 15
+STATE_SLOTS = 3  # grid refinement: the coarse state at two times and a transfer buffer
 PAD = 3  # vectors of padding per direction (breaks 4 KiB aliasing of the direction streams)
 _POOL: dict[tuple, list["Storage"]] = {}
 
@@ -36,7 +37,8 @@ def population_stride(shape: tuple, lanes: int, ghosts: list[int]) -> int:
 class Storage:
     """Fields with capacities: f (2, Q, cap) and fl (dim, cap) of L-vectors (fl without ghosts); wall
     (2 dim, M[, M]); rho_buf / vel_buf natural fields of shape `cap_shape`: the solver's rho / vel moment
-    fields."""
+    fields; state: (STATE_SLOTS, *cap_shape) vectors of a cell's state up to second order (drho, u, Pi:
+    grid refinement's interface transfer), allocated on first use (`state_field`)."""
 
     cap: int
     cap_m: int
@@ -46,6 +48,7 @@ class Storage:
     wall: object
     rho_buf: object
     vel_buf: object
+    state: object = None
 
     def fits(self, stride: int, shape: tuple) -> bool:
         return (self.cap >= stride and self.cap_m >= max(shape)
@@ -77,3 +80,10 @@ def acquire(owner, key: tuple, lanes: int, q: int, shape: tuple, ghosts: list[in
     store.wall.fill(0.0)
     weakref.finalize(owner, free.append, store)
     return store
+
+
+def state_field(store: Storage, n: int):
+    """The store's state field of n components per cell (created on first use, then pooled with it)."""
+    if store.state is None:
+        store.state = ti.Vector.field(n, ti.f32, shape=(STATE_SLOTS,) + tuple(store.cap_shape))
+    return store.state

@@ -1,0 +1,329 @@
+"""Local grid refinement: nested LBM levels, each 2x finer in space and in time than its parent.
+
+Lattice units of each level (its own dx = dt = 1). A `RefinedLBM` composes one `LBMSolver` per level: the
+root (level 0) covers the whole domain with its boundaries; level l + 1 is a patch [lo, hi] of level l's
+cells (nodes lo..hi inclusive), with acoustic scaling (dx and dt halve, so lattice velocities are the same
+on every level and the lattice viscosity doubles: tau_l - 1/2 = 2^l (tau_0 - 1/2)). The collision operator
+and the Smagorinsky constant are the same on every level; the LES filter width is each level's own cell.
+
+Scheme: vertex-centred, overlapping levels with the interface transfer of Dupuis & Chopard (2003, PRE 67,
+066707) in the form of Lagrava, Malaspinas, Latt & Chopard (2012, JCP 231, 4808), written in moment space.
+Fine node m of a patch sits at parent coordinate lo + m / 2, so every other fine node coincides with a
+parent node. A cell's state up to second order is (rho, u, Pi), Pi the non-equilibrium stress of the
+populations it collides; the regularized populations f = f_eq(rho, u) + 4.5 w H:Pi reconstruct it.
+- Parent to child (every child step): the child's outermost ring of nodes is not computed by the child
+  but imposed: the parent's state, interpolated along the interface by 4-point (cubic) Lagrange weights
+  (1/16) (-1, 9, 9, -1) at the fine nodes that do not coincide with a parent node, and in time (linearly:
+  the child's intermediate step takes the mean of the parent's state before and after its step).
+- Child to parent (every parent step): the parent nodes one parent cell inside the interface take the
+  state of the coinciding child nodes. The parent nodes under the patch deeper inside run a parent-scale
+  flow that nothing outside them reads; `restrict_all` (used on moves and at the start) refreshes them.
+- Rescaling between levels: rho and u are continuous; the strain rate S in the level's lattice units
+  halves from parent to child, and Pi = -2 rho tau S / 3 (tau the level's relaxation time, with
+  Smagorinsky the local one: tau = tau0 + 3 sqrt(2) C^2 |S|), so Pi_child = Pi_parent tau_child /
+  (2 tau_parent), and the inverse upwards (the rescaling of the non-equilibrium populations of Dupuis &
+  Chopard, applied to their second moment).
+Both transfers reconstruct the populations and collide them as the level's own sweep would
+(`LBMSolver.write_state`), so a level's stored populations stay post-collision everywhere.
+
+Order of one step of level l with a child: read the state the parent will collide (time t + 1) on the
+interface region; step the parent; step the child (its ring holds time t); impose its ring at t + 1/2;
+restrict the child (its pre-collision state at t + 1) onto the parent; step the child again; impose its
+ring at t + 1. Forcing (the immersed boundary) belongs on the finest level, away from its ring; a hook
+called before every finest-level step applies it.
+
+Patch sizes: y and z get 2 (hi - lo) + 1 fine nodes; the x extent is rounded up to 4 k + 3 parent cells so
+that the fine grid's nx = 2 (hi - lo) + 2 is a multiple of 8 (the lane layout); its last x layer lies
+beyond the interface and is unused. A patch keeps 2 parent cells from the parent's faces.
+"""
+
+from dataclasses import dataclass
+
+import numpy as np
+import taichi as ti
+
+from fidelity.lbm import boundary as bc
+from fidelity.lbm import stepper as st
+from fidelity.lbm.collision import les_tau, n_moments, stress_norm
+from fidelity.lbm.solver import LBMSolver
+
+TRANSFER = 2  # state slot of the transfer buffer; slots 0 and 1 hold the parent's state at two times
+CUBIC = (-1.0 / 16.0, 9.0 / 16.0, 9.0 / 16.0, -1.0 / 16.0)  # midpoint weights of the 4 nodes around it
+
+
+def round_patch(lo, hi) -> tuple[tuple[int, ...], tuple[int, ...]]:
+    """The patch [lo, hi] (parent cells, inclusive) with its x extent rounded up to 4 k + 3 cells."""
+    lo, hi = tuple(int(v) for v in lo), list(int(v) for v in hi)
+    span = hi[0] - lo[0]
+    hi[0] = lo[0] + span + (3 - span) % 4
+    return lo, tuple(hi)
+
+
+@dataclass
+class Level:
+    """One level: its solver, its patch [lo, hi] in parent cells (level 0: none), the parent's state slot
+    holding the newest parent state (`new`), and its origin / spacing in level-0 cells."""
+
+    solver: LBMSolver
+    lo: tuple[int, ...] | None
+    hi: tuple[int, ...] | None
+    origin: np.ndarray
+    spacing: float
+    new: int = 0
+
+    @property
+    def span(self) -> np.ndarray:
+        """hi - lo: the patch size in parent cells (the ring is at fine nodes 0 and 2 span)."""
+        return np.asarray(self.hi) - np.asarray(self.lo)
+
+    def coordinates(self) -> list[np.ndarray]:
+        """Level-0 coordinates (cells) of this level's nodes along each axis."""
+        return [self.origin[a] + self.spacing * np.arange(n) for a, n in enumerate(self.solver.shape)]
+
+
+class RefinedLBM:
+    """Nested levels of `LBMSolver` (module doc). shape, lattice, nu, collision, smagorinsky, boundaries,
+    check_every, max_velocity: as LBMSolver, for level 0 (nu in level-0 lattice units); patches: one
+    (lo, hi) per finer level, in its parent's cells (nodes lo..hi inclusive, x rounded by round_patch).
+    Finer levels have far-field faces (ambient state of `boundaries`) that the interface overwrites."""
+
+    def __init__(self, shape, lattice: str = "D3Q19", nu: float = 0.01, collision: str = "regularized",
+                 smagorinsky: float | None = 0.1, boundaries: bc.Boundaries | None = None, patches=(),
+                 check_every: int = 100, max_velocity: float = 0.5, streaming: str = "auto"):
+        boundaries = boundaries or bc.Boundaries()
+        common = dict(lattice=lattice, collision=collision, smagorinsky=smagorinsky, check_every=check_every,
+                      max_velocity=max_velocity, streaming=streaming)
+        root = LBMSolver(shape, nu=nu, boundaries=boundaries, **common)
+        self.dim = root.dim
+        self.levels = [Level(root, None, None, np.zeros(self.dim), 1.0)]
+        faces = bc.Boundaries.all("far_field", dim=self.dim, ambient_rho=boundaries.ambient_rho,
+                                  ambient_u=boundaries.ambient_u)
+        for k, (lo, hi) in enumerate(patches):
+            parent = self.levels[-1]
+            lo, hi = round_patch(lo, hi)
+            self._check_patch(k + 1, parent.solver.shape, lo, hi)
+            span = np.asarray(hi) - np.asarray(lo)
+            fine_shape = tuple(int(2 * s + (2 if a == 0 else 1)) for a, s in enumerate(span))
+            solver = LBMSolver(fine_shape, nu=nu * 2 ** (k + 1), boundaries=faces, **common)
+            solver.force_box = None
+            origin = parent.origin + parent.spacing * np.asarray(lo, dtype=np.float64)
+            self.levels.append(Level(solver, lo, hi, origin, parent.spacing / 2))
+        self._transfer = _Transfer.get(root.lattice, root.smagorinsky > 0)
+        self._les = st.smagorinsky_coefficient(root.smagorinsky)
+        self.steps = 0
+        self.sync()
+
+    @property
+    def root(self) -> LBMSolver:
+        return self.levels[0].solver
+
+    @property
+    def finest(self) -> LBMSolver:
+        return self.levels[-1].solver
+
+    # ----------------------------------------------------------------------------------- stepping
+    def step(self, n: int = 1, before_finest=None) -> None:
+        """Advance n level-0 steps (2^l steps of level l); `before_finest()` is called before every step
+        of the finest level (e.g. to apply an immersed boundary there)."""
+        for _ in range(int(n)):
+            self._advance(0, before_finest)
+            self.steps += 1
+
+    def sync(self) -> None:
+        """Make the levels consistent after the populations were set by hand (or at the start): each
+        parent's state on the interface region into both time slots, each child's ring imposed from it,
+        and every parent node under a child restricted from it."""
+        for k in range(1, len(self.levels)):
+            parent, child = self.levels[k - 1].solver, self.levels[k]
+            for slot in (0, 1):
+                parent.read_state(self._parent_ring_box(child), slot)
+            self._prolong(k, child.new, child.new, 0.0, self._ring_box(child))
+            self.restrict_all(k)
+
+    def prolong_all(self, k: int) -> None:
+        """Set every node of level k from its parent's state (interpolated; e.g. to start a level from a
+        coarse flow). The parent's state there is that its next step collides."""
+        child = self.levels[k]
+        box = st.hollow_box(np.asarray(child.lo) - 1, np.asarray(child.hi) + 2)
+        self.levels[k - 1].solver.read_state(box, child.new)
+        self._prolong(k, child.new, child.new, 0.0, st.hollow_box((0,) * self.dim, child.solver.shape))
+
+    def restrict_all(self, k: int) -> None:
+        """Restrict every parent node strictly inside level k's interface from level k."""
+        child = self.levels[k]
+        self._restrict(k, st.hollow_box(np.asarray(child.lo) + 1, child.hi))
+
+    def _advance(self, k: int, hook) -> None:
+        level = self.levels[k]
+        has_child = k + 1 < len(self.levels)
+        if has_child:
+            child = self.levels[k + 1]
+            old, child.new = child.new, 1 - child.new
+            level.solver.read_state(self._parent_ring_box(child), child.new)
+        elif hook is not None:
+            hook()
+        level.solver.step()
+        if has_child:
+            lo, hi = np.asarray(child.lo), np.asarray(child.hi)
+            ring = self._ring_box(child)
+            self._advance(k + 1, hook)
+            self._prolong(k + 1, old, child.new, 0.5, ring)
+            self._restrict(k + 1, st.hollow_box(lo + 1, hi, lo + 2, hi - 1))
+            self._advance(k + 1, hook)
+            self._prolong(k + 1, old, child.new, 1.0, ring)
+
+    # ----------------------------------------------------------------------------------- transfers
+    def _ring_box(self, child: Level) -> np.ndarray:
+        """The child's interface ring: its nodes 0 and 2 span along each axis (its own coordinates)."""
+        outer = 2 * child.span + 1
+        return st.hollow_box((0,) * self.dim, outer, (1,) * self.dim, outer - 1)
+
+    def _parent_ring_box(self, child: Level) -> np.ndarray:
+        """Parent cells the ring's interpolation reads: two layers on each side of the interface."""
+        lo, hi = np.asarray(child.lo), np.asarray(child.hi)
+        return st.hollow_box(lo - 1, hi + 2, lo + 1, hi)
+
+    def _prolong(self, k: int, s0: int, s1: int, alpha: float, box: np.ndarray) -> None:
+        """Impose on the nodes `box` of level k the parent's state, (1 - alpha) slot s0 + alpha slot s1,
+        interpolated and rescaled."""
+        parent, child = self.levels[k - 1].solver, self.levels[k]
+        self._transfer.prolong(parent.state, child.solver.state, box, np.asarray(child.lo, np.int32),
+                               s0, s1, alpha, parent.tau, child.solver.tau, self._les)
+        child.solver.write_state(box, TRANSFER)
+
+    def _restrict(self, k: int, parent_box: np.ndarray) -> None:
+        """Impose on the parent nodes of `parent_box` (parent coordinates) the state of the coinciding
+        nodes of level k (the state its next step collides), rescaled."""
+        parent, child = self.levels[k - 1].solver, self.levels[k]
+        fine_box = parent_box.copy()
+        fine_box[st.B_OFF: st.B_OFF + self.dim] = -2 * np.asarray(child.lo)
+        fine_box[st.B_STRIDE] = 2
+        child.solver.read_state(fine_box, TRANSFER)
+        self._transfer.restrict(child.solver.state, parent.state, parent_box, np.asarray(child.lo, np.int32),
+                                child.solver.tau, parent.tau, self._les)
+        parent.write_state(parent_box, TRANSFER)
+
+    # ----------------------------------------------------------------------------------- readouts
+    def weights(self, k: int) -> np.ndarray:
+        """Volume (level-0 cells) each node of level k owns, shape of its grid: a parent node owns none of
+        the region under a child and half (per axis) on the child's interface; a child's ring nodes own
+        half their cell (per axis) towards the inside, its unused last x layer nothing."""
+        level = self.levels[k]
+        w = np.ones(level.solver.shape)
+        if k > 0:
+            ring = []
+            for a, n in enumerate(level.solver.shape):
+                end = 2 * int(level.span[a])
+                ring.append(np.where(np.arange(n) <= end, 1.0, 0.0))
+                ring[-1][[0, end]] = 0.5
+            w = _axis_product(ring)
+        if k + 1 < len(self.levels):
+            child = self.levels[k + 1]
+            cover = [np.zeros(n) for n in level.solver.shape]
+            for a in range(self.dim):
+                cover[a][child.lo[a]: child.hi[a] + 1] = 1.0
+                cover[a][[child.lo[a], child.hi[a]]] = 0.5
+            w = w * (1.0 - _axis_product(cover))
+        return w * level.spacing ** self.dim
+
+    def total_mass(self) -> float:
+        """Sum of every level's populations weighted by the volume its nodes own (`weights`), level-0
+        units (a uniform level-0 grid at rest: its number of cells)."""
+        return sum(float((lv.solver.density() * self.weights(k)).sum()) for k, lv in enumerate(self.levels))
+
+    def _check_patch(self, k: int, parent_shape: tuple, lo: tuple, hi: tuple) -> None:
+        if len(lo) != self.dim or len(hi) != self.dim:
+            raise ValueError(f"patch {k}: corners need {self.dim} components, got {lo} and {hi}")
+        for a, (low, high, n) in enumerate(zip(lo, hi, parent_shape, strict=True)):
+            if not (2 <= low and high <= n - 3 and high - low >= 3):
+                raise ValueError(f"patch {k} spans parent cells {low}..{high} along {bc.AXES[a]} (parent "
+                                 f"has {n}, x rounded up to 4 k + 3 cells): it must keep 2 cells from the "
+                                 "parent's faces and span at least 3 cells; shrink or move it")
+
+
+def _axis_product(factors: list[np.ndarray]) -> np.ndarray:
+    """Outer product of per-axis weights: an array of shape (len(f0), len(f1), ...)."""
+    out = factors[0]
+    for f in factors[1:]:
+        out = np.multiply.outer(out, f)
+    return out
+
+
+@ti.data_oriented
+class _Transfer:
+    """Interpolation, restriction and rescaling kernels between two levels' state fields (natural layout,
+    (slot, *cells) vectors of collision.n_moments values: drho, u, Pi)."""
+
+    _cache: dict = {}
+
+    def __init__(self, lattice, les: bool):
+        self.lattice, self.dim, self.les = lattice, lattice.dim, les
+        self.n = n_moments(lattice.dim)
+
+    @classmethod
+    def get(cls, lattice, les: bool) -> "_Transfer":
+        key = (lattice.name, les)
+        if key not in cls._cache:
+            cls._cache[key] = cls(lattice, les)
+        return cls._cache[key]
+
+    @ti.func
+    def _rescale(self, m, tau0_from, tau0_to, les_coef, factor):
+        """State m of a level with molecular relaxation time tau0_from as seen by a level whose time step
+        is `factor` times as long (module doc): Pi scaled by factor tau_to / tau_from."""
+        tau_from, tau_to = tau0_from, tau0_to
+        if ti.static(self.les):
+            pi = [m[1 + self.dim + k] for k in ti.static(range(self.n - 1 - self.dim))]
+            tau_from = les_tau(self.lattice, pi, m[0], tau0_from, les_coef)
+            # |S| in the level's lattice units, from |Pi| = 2 rho tau |S| / 3
+            strain = 1.5 * stress_norm(self.lattice, pi) / ((1.0 + m[0]) * tau_from)
+            tau_to = tau0_to + (les_coef / 6.0) * factor * strain
+        scale = factor * tau_to / tau_from
+        out = m
+        for k in ti.static(range(1 + self.dim, self.n)):
+            out[k] = m[k] * scale
+        return out
+
+    @ti.kernel
+    def prolong(self, coarse: ti.template(), fine: ti.template(), box: ti.types.ndarray(),
+                lo: ti.types.ndarray(), s0: ti.i32, s1: ti.i32, alpha: ti.f32, tau0_c: ti.f32, tau0_f: ti.f32,
+                les_coef: ti.f32):
+        """fine[TRANSFER, m] for the nodes m of the hollow box: the coarse state (1 - alpha) slot s0 +
+        alpha slot s1 at coarse coordinates lo + m / 2 (cubic weights on odd m), rescaled to the fine
+        level."""
+        for t in range(st.box_lines(box, st.B_LO, st.B_HI)):
+            bv = ti.Vector([box[j] for j in ti.static(range(st.N_BPARAMS))], dt=ti.i32)
+            x, y, _, _ = st.box_line(bv, st.B_LO, st.B_HI, self.dim, t)
+            z0, z1, z2, z3 = st.hollow_segments(bv, self.dim, x, y)
+            for s in range(z1 - z0 + z3 - z2):
+                m = st.hollow_cell(bv, self.dim, x, y, z0, z1, z2, s)
+                base = [lo[a] + m[a] // 2 - 1 for a in ti.static(range(self.dim))]
+                odd = [m[a] % 2 for a in ti.static(range(self.dim))]
+                acc = ti.Vector.zero(ti.f32, self.n)
+                for tap in range(4 ** self.dim):  # a run-time loop: 4^3 unrolled taps compile for minutes
+                    w = 1.0
+                    node = [base[a] + (tap >> (2 * a)) % 4 for a in ti.static(range(self.dim))]
+                    for a in ti.static(range(self.dim)):
+                        j = (tap >> (2 * a)) % 4
+                        w *= ti.select(odd[a] == 1, ti.select(j == 1 or j == 2, CUBIC[1], CUBIC[0]),
+                                       ti.select(j == 1, 1.0, 0.0))
+                    if w != 0.0:
+                        acc += w * ((1.0 - alpha) * coarse[ti.Vector([s0] + node)]
+                                    + alpha * coarse[ti.Vector([s1] + node)])
+                fine[ti.Vector([TRANSFER] + m)] = self._rescale(acc, tau0_c, tau0_f, les_coef, 0.5)
+
+    @ti.kernel
+    def restrict(self, fine: ti.template(), coarse: ti.template(), box: ti.types.ndarray(),
+                 lo: ti.types.ndarray(), tau0_f: ti.f32, tau0_c: ti.f32, les_coef: ti.f32):
+        """coarse[TRANSFER, X] for the coarse nodes X of the hollow box: the fine state at the coinciding
+        node 2 (X - lo), rescaled to the coarse level."""
+        for t in range(st.box_lines(box, st.B_LO, st.B_HI)):
+            bv = ti.Vector([box[j] for j in ti.static(range(st.N_BPARAMS))], dt=ti.i32)
+            x, y, _, _ = st.box_line(bv, st.B_LO, st.B_HI, self.dim, t)
+            z0, z1, z2, z3 = st.hollow_segments(bv, self.dim, x, y)
+            for s in range(z1 - z0 + z3 - z2):
+                X = st.hollow_cell(bv, self.dim, x, y, z0, z1, z2, s)
+                m = [2 * (X[a] - lo[a]) for a in ti.static(range(self.dim))]
+                state = fine[ti.Vector([TRANSFER] + m)]
+                coarse[ti.Vector([TRANSFER] + X)] = self._rescale(state, tau0_f, tau0_c, les_coef, 2.0)
+

@@ -1,6 +1,6 @@
 """Wall time per physical second of the coupled LBM fish env, per resolution preset, with a breakdown.
 
-    python bench/lbm_env_speed.py                    # presets cpu and fine, 3-D (D3Q19)
+    python bench/lbm_env_speed.py                    # presets cpu, fine and refined, 3-D (D3Q19)
     python bench/lbm_env_speed.py --preset cpu --lattice D2Q9
     python bench/lbm_env_speed.py --preset gpu       # on a CUDA machine (Taichi arch "auto")
     python bench/lbm_env_speed.py --json             # last line: {"cpu": {"wall_per_physical_s": ...}, ...}
@@ -11,7 +11,9 @@ uniformly random actions and report the median episode and the range (the shared
 tens of per cent). The breakdown (wall s per physical s) comes from the fidelity's own clocks: "lbm" (force
 copy, stream/collide steps), "ib" (marker update, moments, immersed boundary forcing, force readout),
 "mujoco" (mj_forward, mj_step), "python" (surface pose, window, wrenches and the rest of the coupling);
-"env" is what the env and task add on top. On a GPU, kernel launches are asynchronous, so there the split
+"env" is what the env and task add on top. "levels" splits the fluid's own clock (refine.py): each grid
+level's stream/collide steps and "interface" (the transfers between levels and the window moves).
+On a GPU, kernel launches are asynchronous, so there the split
 between lbm and ib is indicative only.
 """
 
@@ -34,6 +36,7 @@ def episode(env, rng, seed: int) -> dict:
     physics = env.unwrapped.physics
     env.reset(seed=seed)
     physics.timing = dict.fromkeys(physics.timing, 0.0)
+    physics.fluid.timing = dict.fromkeys(physics.fluid.timing, 0.0)
     start = time.perf_counter()
     steps, done = 0, False
     while not done:
@@ -43,10 +46,17 @@ def episode(env, rng, seed: int) -> dict:
     physical = physics.state().time
     parts = {k: v / physical for k, v in physics.timing.items()}
     parts["env"] = wall / physical - sum(parts.values())
-    cells = int(np.prod(physics.solver.shape))
-    return {"wall_per_physical_s": wall / physical, "breakdown_s_per_s": parts, "control_steps": steps,
-            "lbm_mlups": cells * physics.substeps * round(physical / physics.physics_dt)
+    levels = {k: v / physical for k, v in physics.fluid.timing.items()}
+    return {"wall_per_physical_s": wall / physical, "breakdown_s_per_s": parts, "levels_s_per_s": levels,
+            "control_steps": steps,
+            "lbm_mlups": cell_updates(physics) * round(physical / physics.physics_dt)
             / max(physics.timing["lbm"], 1e-12) / 1e6}
+
+
+def cell_updates(physics) -> int:
+    """Cell updates of all grid levels per physics step (level l steps 2^l times per window step)."""
+    levels = physics.fluid.levels
+    return sum(int(np.prod(lv.solver.shape)) * 2**k * physics.substeps for k, lv in enumerate(levels))
 
 
 def measure(preset: str, lattice: str, episodes: int = 3, seed: int = 0) -> dict:
@@ -55,15 +65,20 @@ def measure(preset: str, lattice: str, episodes: int = 3, seed: int = 0) -> dict
     rng = np.random.default_rng(seed)
     env.reset(seed=seed)
     env.step(rng.uniform(-1, 1, 5).astype(np.float32))  # compile the step's kernels,
-    physics.solver.check()  # the divergence check and the window shift, which episodes call later
+    for level in physics.fluid.levels:  # the divergence check and the window shift, which episodes call later
+        level.solver.check()
     for sign in (1, -1):  # (the next reset re-initializes the fluid)
-        physics.solver.shift((sign,) + (0,) * (physics.dim - 1))
+        physics.fluid.shift((sign,) + (0,) * (physics.dim - 1))
     runs = sorted((episode(env, rng, seed + k) for k in range(episodes)),
                   key=lambda r: r["wall_per_physical_s"])
     out = dict(runs[len(runs) // 2])  # the median episode
     out.update(range_wall_per_physical_s=[runs[0]["wall_per_physical_s"], runs[-1]["wall_per_physical_s"]],
-               episodes=episodes, lattice=lattice, dx_m=physics.units.dx, grid=list(physics.solver.shape),
-               cells=int(np.prod(physics.solver.shape)), markers=physics.ib.n, lbm_substeps=physics.substeps)
+               episodes=episodes, lattice=lattice, dx_m=physics.units.dx,
+               near_body_dx_m=physics.near_units.dx,
+               grids=[list(lv.solver.shape) for lv in physics.fluid.levels],
+               cells=sum(int(np.prod(lv.solver.shape)) for lv in physics.fluid.levels),
+               cell_updates_per_physics_step=cell_updates(physics), markers=physics.ib.n,
+               lbm_substeps=physics.substeps)
     env.close()
     return out
 
@@ -72,7 +87,7 @@ def main(argv=None) -> int:
     parser = argparse.ArgumentParser(description=__doc__,
                                      formatter_class=argparse.RawDescriptionHelpFormatter)
     parser.add_argument("--preset", action="append", choices=sorted(RESOLUTIONS),
-                        help="preset to run (repeatable; default: cpu and fine)")
+                        help="preset to run (repeatable; default: cpu, fine and refined)")
     parser.add_argument("--lattice", default="D3Q19", choices=("D3Q19", "D2Q9"))
     parser.add_argument("--episodes", type=int, default=3, help="timed 1 s episodes (median reported)")
     parser.add_argument("--json", action="store_true", help="print one JSON object on the last line")
@@ -80,15 +95,16 @@ def main(argv=None) -> int:
     if args.episodes < 1:
         parser.error("--episodes must be >= 1")
     results = {}
-    for preset in args.preset or ["cpu", "fine"]:
+    for preset in args.preset or ["cpu", "fine", "refined"]:
         r = results[preset] = measure(preset, args.lattice, args.episodes)
         parts = ", ".join(f"{k} {v:.3f}" for k, v in r["breakdown_s_per_s"].items())
-        print(f"{preset:5s} {args.lattice} dx={r['dx_m']:g} m grid {r['grid']} ({r['cells']:,} cells, "
-              f"{r['markers']} markers, {r['lbm_substeps']} LBM steps per 4 ms): "
+        levels = ", ".join(f"{k} {v:.3f}" for k, v in r["levels_s_per_s"].items())
+        print(f"{preset:8s} {args.lattice} dx={r['dx_m']:g} m, near the body {r['near_body_dx_m']:g} m, "
+              f"grids {r['grids']} ({r['cells']:,} cells, {r['cell_updates_per_physics_step']:,} cell "
+              f"updates per 4 ms, {r['markers']} markers, {r['lbm_substeps']} window steps per 4 ms): "
               f"{r['wall_per_physical_s']:.3f} s wall per physical s (median of {r['episodes']}, range "
               f"{r['range_wall_per_physical_s'][0]:.3f}-{r['range_wall_per_physical_s'][1]:.3f})  [{parts}]  "
-              f"LBM {r['lbm_mlups']:.0f} MLUPS",
-              flush=True)
+              f"fluid [{levels}]  LBM {r['lbm_mlups']:.0f} MLUPS", flush=True)
     print(f"load average {os.getloadavg()[0]:.2f} (2-core machine: > 0.5 means other work shared the cores)")
     if args.json:
         print(json.dumps(results))

@@ -48,8 +48,9 @@ from fidelity.lbm import runtime
 from fidelity.lbm.fish_surface import FishSurface, link_heights, profile_from_model
 from fidelity.lbm.geometry import MarkerSet
 from fidelity.lbm.immersed import ImmersedBoundary
+from fidelity.lbm.refine import RefinedLBM, round_patch
 from fidelity.lbm.render import FIELD_KINDS, field_frame, outline_from_sides
-from fidelity.lbm.solver import LBMDivergenceError, LBMSolver
+from fidelity.lbm.solver import LBMDivergenceError
 from fidelity.lbm.units import Units
 from fidelity.lbm.window import Window
 
@@ -61,7 +62,9 @@ DEFAULT_VMAX = {"vorticity": 30.0, "speed": 0.5}  # colour scales of rendered fi
 class LBMConfig:
     """Fluid, domain and coupling settings (SI units)."""
 
-    dx: float = 0.02  # m, cell size
+    dx: float = 0.02  # m, cell size of the fluid window (the coarsest level)
+    levels: int = 1  # grid levels: each further one halves the cell size in a box around the fish (refine.py)
+    patch_margin: int = 6  # cells of each level between the fish's reach and the interface of its box
     lattice: str = "D3Q19"  # or "D2Q9": the horizontal section, 2-D
     window: tuple[float, float] = (1.28, 1.04)  # m, x-y size of the moving fluid window (whole tank depth)
     tank: tuple[float, float, float] = (3.6, 3.6, 0.5)  # m, the world: x, y, depth (free-slip floor/top)
@@ -93,12 +96,22 @@ class LBMConfig:
             raise ValueError(f"mujoco_substeps must be >= 1, got {self.mujoco_substeps}")
         if self.added_mass < 0:
             raise ValueError(f"added_mass factor must be >= 0, got {self.added_mass}")
+        if self.levels < 1 or self.patch_margin < 4:
+            raise ValueError(f"levels must be >= 1 and patch_margin >= 4 cells (the immersed boundary's "
+                             f"support and the interface), got {self.levels} and {self.patch_margin}")
+
+    @property
+    def near_body_dx(self) -> float:
+        """m, the cell size around the fish: that of the finest level."""
+        return self.dx / 2 ** (self.levels - 1)
 
 
 RESOLUTIONS = {
     "cpu": {"dx": 0.02},  # the reference simulator's own setting (N = 50 cells per metre)
     "fine": {"dx": 0.01},
     "gpu": {"dx": 0.005, "arch": "auto"},  # for a CUDA machine
+    "refined": {"dx": 0.02, "levels": 2},  # near-body 0.01 m in a box around the fish
+    "refined2": {"dx": 0.02, "levels": 3},  # near-body 0.005 m
 }
 
 
@@ -152,6 +165,8 @@ class LBMFishPhysics(FishBody):
         cells_per_step = cfg.max_surface_speed * physics_dt / cfg.dx  # at the fastest skin point
         self.substeps = max(1, math.ceil(cells_per_step / cfg.max_lattice_speed))
         self.units = Units(dx=cfg.dx, dt=physics_dt / self.substeps, nu=cfg.nu, rho=cfg.rho)
+        fine = 2 ** (cfg.levels - 1)  # the finest level's steps per window step
+        self.near_units = Units(dx=cfg.near_body_dx, dt=self.units.dt / fine, nu=cfg.nu, rho=cfg.rho)
         self._coupling_dt = float(physics_dt)
         super().__init__(servo=servo, control_dt=control_dt, physics_dt=physics_dt)
 
@@ -169,7 +184,7 @@ class LBMFishPhysics(FishBody):
         self._physical = (plain.body_mass[links].copy(), plain.body_ipos[links].copy())
         profile = profile_from_model(plain)
         rho, factor = self.config.rho, self.config.added_mass
-        dx = self.config.dx  # the diffuse interface drags fluid about one cell beyond the skin
+        dx = self.config.near_body_dx  # the diffuse interface drags fluid about one cell beyond the skin
         added = strip_inertia(profile, lambda s, w, h: factor * rho * math.pi * (h + dx) ** 2)
         if self.dim == 3:  # fluid inside the skin: elliptical sections
             inside = strip_inertia(profile, lambda s, w, h: rho * math.pi * w * h)
@@ -192,43 +207,80 @@ class LBMFishPhysics(FishBody):
             geom.rgba = [0.0, 0.0, 0.0, 0.0]
 
     def _build(self) -> None:
-        cfg, dx = self.config, self.config.dx
+        cfg, dx, near = self.config, self.config.dx, self.near_units
         cells = [int(round(v / dx)) for v in cfg.window]
         cells[0] = 8 * math.ceil(cells[0] / 8)  # whole lanes of 8 cells along x: the fast kernel layout
         if self.dim == 3:
             cells.append(int(round(cfg.tank[2] / dx)))
         self.window = Window(tuple(cells), dx, cfg.tank)
-        self.surface = FishSurface(self.model, spacing=dx, dim=self.dim)
+        self.surface = FishSurface(self.model, spacing=near.dx, dim=self.dim)
         sponge = int(round(cfg.sponge / dx)) if cfg.boundary == "far_field" else 0
         side = bc.Face(cfg.boundary, sponge=sponge)
         faces = {"x-": side, "x+": side, "y-": side, "y+": side}
         if self.dim == 3:
             faces.update({"z-": "free_slip", "z+": "free_slip"})
-        self.solver = LBMSolver(tuple(cells), lattice=cfg.lattice, nu=self.units.nu_lattice,
-                                collision=cfg.collision, smagorinsky=cfg.smagorinsky,
-                                boundaries=bc.Boundaries(faces=faces, ambient_u=(0.0,) * self.dim),
-                                check_every=cfg.check_every, max_velocity=0.5)
-        self._margin = sponge + 2.0  # cells a marker must keep from the x/y faces (+ kernel support)
-        u = self.units
-        self._weight_scale = 1.0 / dx ** (self.dim - 1)  # m^(dim-1) -> cells^(dim-1), x 1 cell thick
-        self._force_scale = u.rho * dx ** (self.dim + 1) / u.dt**2  # lattice -> N (2-D: N per m depth)
-        self.link_mass, self.link_com = self._physical  # the fish's own masses, not the added ones
-        self.timing = dict.fromkeys(("lbm", "ib", "mujoco", "python"), 0.0)
         self.window.centre_on(self.centre_of_mass()[0])
         pose = self.surface.pose(self.data)
-        markers = MarkerSet(self.window.to_lattice(pose.positions), pose.weights * self._weight_scale,
-                            np.zeros(len(pose.weights), dtype=np.int64))
-        self.ib = ImmersedBoundary(self.solver, markers, kernel=cfg.kernel, iterations=cfg.ib_iterations)
+        self.fluid = RefinedLBM(tuple(cells), lattice=cfg.lattice, nu=self.units.nu_lattice,
+                                collision=cfg.collision, smagorinsky=cfg.smagorinsky,
+                                boundaries=bc.Boundaries(faces=faces, ambient_u=(0.0,) * self.dim),
+                                patches=self._patches(pose.positions, sponge), check_every=cfg.check_every,
+                                max_velocity=0.5)
+        self.solver = self.fluid.root  # the window's grid
+        self._margin = sponge + 2.0  # cells a marker must keep from the x/y faces (+ kernel support)
+        self._weight_scale = 1.0 / near.dx ** (self.dim - 1)  # m^(dim-1) -> cells^(dim-1), x 1 cell thick
+        self._force_scale = near.rho * near.dx ** (self.dim + 1) / near.dt**2  # lattice -> N (2-D: N per m)
+        self.link_mass, self.link_com = self._physical  # the fish's own masses, not the added ones
+        self.timing = dict.fromkeys(("lbm", "ib", "mujoco", "python"), 0.0)
+        markers = MarkerSet(self._near_cells(self.window.to_lattice(pose.positions)),
+                            pose.weights * self._weight_scale, np.zeros(len(pose.weights), dtype=np.int64))
+        self.ib = ImmersedBoundary(self.fluid.finest, markers, kernel=cfg.kernel,
+                                   iterations=cfg.ib_iterations)
         self._outline = FishSurface(self.model, spacing=0.5 * dx, dim=2)
+
+    def _patches(self, skin: np.ndarray, sponge: int) -> list:
+        """Boxes of the finer levels, each in its parent's cells, centred on the window: the finest holds the
+        fish's reach (the farthest skin point from the centre of mass, in x-y and in z, plus the window's
+        one-cell follow slack) and `patch_margin` of its cells; each coarser one holds the next with
+        `patch_margin` of its own cells."""
+        cfg, shape = self.config, self.window.shape
+        com = self.centre_of_mass()[0]
+        reach = [float(np.hypot(*(skin[:, :2] - com[:2]).T).max()) + cfg.dx]
+        if self.dim == 3:
+            reach.append(float(np.abs(skin[:, 2]).max()))  # the fish swims in the plane z = 0
+        half = []  # per level, finest last: half sizes (m) per axis
+        inner = np.array([reach[0]] * 2 + reach[1:])
+        for k in range(cfg.levels - 1, 0, -1):
+            inner = inner + cfg.patch_margin * cfg.dx / 2**k
+            half.insert(0, inner)
+        centre = (np.asarray(shape) - 1) / 2  # root cells
+        patches, origin, spacing = [], np.zeros(self.dim), 1.0
+        for k, h in enumerate(half, start=1):
+            c = (centre - origin) / spacing  # the window's centre in parent cells
+            lo = np.floor(c - h / (cfg.dx * spacing)).astype(int)
+            hi = np.ceil(c + h / (cfg.dx * spacing)).astype(int)
+            inside = np.all(lo[:2] >= sponge + 2) and np.all(hi[:2] <= np.asarray(shape[:2]) - sponge - 3)
+            if k == 1 and not inside:
+                raise ValueError(f"the refined box around the fish ({2 * h[0]:.2f} m) overlaps the window's "
+                                 f"sponge; enlarge `window` (now {cfg.window} m) or lower `patch_margin`")
+            lo, hi = round_patch(lo, hi)
+            patches.append((lo, hi))
+            origin, spacing = origin + spacing * np.asarray(lo), spacing / 2
+        return patches
+
+    def _near_cells(self, window_cells: np.ndarray) -> np.ndarray:
+        """Window (level-0) lattice coordinates (n, dim) -> the finest level's lattice coordinates."""
+        finest = self.fluid.levels[-1]
+        return (window_cells - finest.origin) / finest.spacing
 
     # ------------------------------------------------------------------------------- FishPhysics
     def reset(self, seed: int | None = None, heading: float = 0.0):
         state = super().reset(seed, heading)
         self.window.centre_on(state.com_pos)
-        self.solver.initialize(1.0)
+        self.fluid.initialize(1.0)
         self.ib.clear()
         self.ib.take_force_sum()
-        self.solver.force.fill(0.0)
+        self.fluid.finest.force.fill(0.0)
         self._prev_motion = None  # body motion at the last physics step (None: no step yet)
         self._interior_motion = None  # rigid motion of the fluid inside the skin (None: at rest)
         self.fluid_wrench = np.zeros((N_LINKS, 6))
@@ -246,7 +298,7 @@ class LBMFishPhysics(FishBody):
         mujoco.mj_forward(m, d)
         t1 = clock()
         if self.config.follow:
-            self.solver.shift(self.window.follow(self.centre_of_mass()[0], self.config.follow_threshold))
+            self.fluid.shift(self.window.follow(self.centre_of_mass()[0], self.config.follow_threshold))
         pose = self.surface.pose(d)
         cells = self.window.to_lattice(pose.positions)
         if self.window.margin(cells) < self._margin:
@@ -255,28 +307,36 @@ class LBMFishPhysics(FishBody):
                 f"fluid window's edge (needs {self._margin:g}: sponge + kernel support); the window reached "
                 f"the tank wall or is too small: enlarge `window` (now {self.config.window} m) or enable "
                 "`follow`")
-        speed = pose.velocities[:, : self.dim] * (self.units.dt / self.units.dx)
+        cells = self._near_cells(cells)
+        self._check_patch(cells)
+        near = self.near_units
+        speed = pose.velocities[:, : self.dim] * (near.dt / near.dx)
         self._check_mach(speed)
         weights = pose.weights * self._weight_scale
-        t_ib = t_lbm = 0.0
-        for k in range(self.substeps):
+        applied, t_ib = 0, 0.0
+
+        def apply_ib() -> None:  # before every step of the finest level
+            nonlocal applied, t_ib
             ta = clock()
-            self.ib.set_markers(cells + k * speed, speed, weights if k == 0 else None)
+            self.ib.set_markers(cells + applied * speed, speed, weights if applied == 0 else None)
             self.ib.apply()
-            self.solver.force_box = self.ib.box()
-            tb = clock()
+            self.fluid.finest.force_box = self.ib.box()
+            applied += 1
+            t_ib += clock() - ta
+
+        tb = clock()
+        for k in range(self.substeps):
             try:
-                self.solver.step()
+                self.fluid.step(1, before_finest=apply_ib)
             except LBMDivergenceError as err:
                 raise LBMDivergenceError(f"t = {d.time:.3f} s (physics step {self.steps}, LBM substep {k}): "
                                          f"{err}") from err
-            t_ib += tb - ta
-            t_lbm += clock() - tb
         t2 = clock()
+        t_lbm = t2 - tb - t_ib
         forces = self.ib.take_force_sum()
         t_ib += clock() - t2
         # the fluid's force on the body, N (2-D: per unit depth times each marker's depth, m)
-        forces *= -self._force_scale / self.substeps
+        forces *= -self._force_scale / applied
         if self.dim == 2:
             forces = np.concatenate([forces * pose.depth[:, None], np.zeros((len(forces), 1))], axis=1)
         internal, compensation = self._inertial_feedback()
@@ -330,7 +390,7 @@ class LBMFishPhysics(FishBody):
     def fluid_momentum(self) -> np.ndarray:
         """Momentum (3,) kg m/s of all the fluid in the window (3-D; for 2-D, per m of depth, (2,))."""
         u = self.units
-        return self.solver.total_momentum() * u.rho * u.dx ** (self.dim + 1) / u.dt
+        return self.fluid.total_momentum() * u.rho * u.dx ** (self.dim + 1) / u.dt
 
     def interior_momentum(self) -> np.ndarray:
         """Momentum (3,) kg m/s of the fluid inside the skin as the coupling books it: moving rigidly with
@@ -342,17 +402,49 @@ class LBMFishPhysics(FishBody):
 
     # ------------------------------------------------------------------------------- fields and images
     def field(self, kind: str) -> np.ndarray:
-        """The flow in the window's horizontal mid-plane, (nx, ny), SI: "vorticity" (z component, 1/s) or
-        "speed" (m/s). Cell (i, j) is centred at world (ox + i, oy + j) dx (see `window.extent()`)."""
-        u = self.units
+        """The flow in the window's horizontal mid-plane, SI: "vorticity" (z component, 1/s) or "speed"
+        (m/s), on the finest level's cells over the whole window ((nx, ny) window cells times 2^(levels - 1)
+        each way; each level drawn where it exists, nearest node). The array spans `window.extent()`."""
+        if kind not in FIELD_KINDS:
+            raise ValueError(f"unknown field {kind!r}; choose one of {FIELD_KINDS}")
+        n = 2 ** (len(self.fluid.levels) - 1)  # finest cells per window cell
+        out = None
+        for level in self.fluid.levels:
+            values = self._level_field(level, kind)
+            if out is None:
+                out = np.repeat(np.repeat(values, n, axis=0), n, axis=1)
+                continue
+            size = int(round(level.spacing * n))  # finest cells per node of this level
+            end = 2 * level.span + 1  # the ring's last node (beyond: unused)
+            block = np.repeat(np.repeat(values[: end[0], : end[1]], size, axis=0), size, axis=1)
+            start = np.floor((level.origin[:2] - level.spacing / 2 + 0.5) * n).astype(int)
+            out[start[0]: start[0] + block.shape[0], start[1]: start[1] + block.shape[1]] = block
+        return out
+
+    def _level_field(self, level, kind: str) -> np.ndarray:
+        """`field` on one level's nodes, (nx, ny) of its grid, at the window's mid-plane."""
+        solver, dt = level.solver, self.units.dt * level.spacing
+        z = None
+        if self.dim == 3:
+            z = int(round(((self.solver.shape[2] - 1) / 2 - level.origin[2]) / level.spacing))
         if kind == "vorticity":
-            omega = self.solver.vorticity()
-            return (omega[:, :, self.solver.shape[2] // 2, 2] if self.dim == 3 else omega) / u.dt
-        if kind == "speed":
-            vel = self.solver.velocity()
-            vel = vel[:, :, self.solver.shape[2] // 2] if self.dim == 3 else vel
-            return np.sqrt((vel**2).sum(axis=-1)) * u.dx / u.dt
-        raise ValueError(f"unknown field {kind!r}; choose one of {FIELD_KINDS}")
+            omega = solver.vorticity()
+            return (omega[:, :, z, 2] if self.dim == 3 else omega) / dt
+        vel = solver.velocity()
+        vel = vel[:, :, z] if self.dim == 3 else vel
+        return np.sqrt((vel**2).sum(axis=-1)) * self.units.dx / self.units.dt
+
+    def _check_patch(self, cells: np.ndarray) -> None:
+        """Refuse markers (finest-level cells) within 4 cells of the finest level's interface."""
+        if len(self.fluid.levels) == 1:
+            return
+        end = 2 * self.fluid.levels[-1].span
+        gap = float(min(cells.min(), (end - cells).min()))
+        if gap < 4:
+            raise RuntimeError(f"t = {self.data.time:.3f} s: the fish came within {gap:.1f} cells of the "
+                               "finest refined box's interface (needs 4: kernel support and the interface "
+                               "layers); "
+                               f"raise `patch_margin` (now {self.config.patch_margin})")
 
     def outline(self) -> np.ndarray:
         """The fish's horizontal outline now, (K, 2) world m (nose, left side, fin, right side)."""

@@ -37,7 +37,8 @@ that the fine grid's nx = 2 (hi - lo) + 2 is a multiple of 8 (the lane layout); 
 beyond the interface and is unused. A patch keeps 2 parent cells from the parent's faces.
 """
 
-from dataclasses import dataclass
+import time
+from dataclasses import dataclass, field
 
 import numpy as np
 import taichi as ti
@@ -45,7 +46,7 @@ import taichi as ti
 from fidelity.lbm import boundary as bc
 from fidelity.lbm import stepper as st
 from fidelity.lbm.collision import les_tau, n_moments, stress_norm
-from fidelity.lbm.solver import LBMSolver
+from fidelity.lbm.solver import LBMDivergenceError, LBMSolver
 
 TRANSFER = 2  # state slot of the transfer buffer; slots 0 and 1 hold the parent's state at two times
 CUBIC = (-1.0 / 16.0, 9.0 / 16.0, 9.0 / 16.0, -1.0 / 16.0)  # midpoint weights of the 4 nodes around it
@@ -70,6 +71,7 @@ class Level:
     origin: np.ndarray
     spacing: float
     new: int = 0
+    boxes: dict = field(default_factory=dict)  # the hollow boxes of its transfers (RefinedLBM._boxes)
 
     @property
     def span(self) -> np.ndarray:
@@ -107,10 +109,13 @@ class RefinedLBM:
             solver = LBMSolver(fine_shape, nu=nu * 2 ** (k + 1), boundaries=faces, **common)
             solver.force_box = None
             origin = parent.origin + parent.spacing * np.asarray(lo, dtype=np.float64)
-            self.levels.append(Level(solver, lo, hi, origin, parent.spacing / 2))
+            level = Level(solver, lo, hi, origin, parent.spacing / 2)
+            level.boxes = self._boxes(level)
+            self.levels.append(level)
         self._transfer = _Transfer.get(root.lattice, root.smagorinsky > 0)
         self._les = st.smagorinsky_coefficient(root.smagorinsky)
         self.steps = 0
+        self.timing = dict.fromkeys([f"level{k}" for k in range(len(self.levels))] + ["interface"], 0.0)
         self.sync()
 
     @property
@@ -129,6 +134,38 @@ class RefinedLBM:
             self._advance(0, before_finest)
             self.steps += 1
 
+    def initialize(self, rho: float = 1.0) -> None:
+        """Every level at rest at density rho, consistent (`sync`); `steps` keeps counting."""
+        for level in self.levels:
+            level.solver.initialize(rho)
+        self.sync()
+
+    def shift(self, offset) -> None:
+        """Move every level by whole level-0 cells, as LBMSolver.shift (the cell at I takes the populations
+        of I + offset; level l moves by offset 2^l of its own cells): the nodes entering a finer level are
+        set from its parent (interpolated), then the levels are made consistent again (`sync`)."""
+        off = np.asarray(offset, dtype=np.int64).reshape(-1)
+        if off.size != self.dim:
+            raise ValueError(f"offset needs {self.dim} whole-cell components, got {offset}")
+        if not off.any():
+            return
+        t0 = time.perf_counter()
+        self.root.shift(off)
+        for k in range(1, len(self.levels)):
+            child = self.levels[k]
+            move = off * 2**k
+            child.solver.shift(move)
+            self.levels[k - 1].solver.read_state(child.boxes["parent_patch"], child.new)
+            for a in np.flatnonzero(move):
+                lo, hi = np.zeros(self.dim, np.int64), 2 * child.span + 1  # up to the ring
+                if move[a] > 0:  # content moved towards -a: nodes enter on the + side (and its ring)
+                    lo[a] = max(2 * int(child.span[a]) - int(move[a]) - 1, 0)
+                else:
+                    hi[a] = min(int(-move[a]) + 2, hi[a])
+                self._prolong(k, child.new, child.new, 0.0, st.hollow_box(lo, hi))
+        self.sync()
+        self.timing["interface"] += time.perf_counter() - t0
+
     def sync(self) -> None:
         """Make the levels consistent after the populations were set by hand (or at the start): each
         parent's state on the interface region into both time slots, each child's ring imposed from it,
@@ -136,52 +173,69 @@ class RefinedLBM:
         for k in range(1, len(self.levels)):
             parent, child = self.levels[k - 1].solver, self.levels[k]
             for slot in (0, 1):
-                parent.read_state(self._parent_ring_box(child), slot)
-            self._prolong(k, child.new, child.new, 0.0, self._ring_box(child))
+                parent.read_state(child.boxes["parent_ring"], slot)
+            self._prolong(k, child.new, child.new, 0.0, child.boxes["ring"])
             self.restrict_all(k)
 
     def prolong_all(self, k: int) -> None:
         """Set every node of level k from its parent's state (interpolated; e.g. to start a level from a
         coarse flow). The parent's state there is that its next step collides."""
         child = self.levels[k]
-        box = st.hollow_box(np.asarray(child.lo) - 1, np.asarray(child.hi) + 2)
-        self.levels[k - 1].solver.read_state(box, child.new)
-        self._prolong(k, child.new, child.new, 0.0, st.hollow_box((0,) * self.dim, child.solver.shape))
+        self.levels[k - 1].solver.read_state(child.boxes["parent_patch"], child.new)
+        self._prolong(k, child.new, child.new, 0.0, st.hollow_box((0,) * self.dim, 2 * child.span + 1))
 
     def restrict_all(self, k: int) -> None:
         """Restrict every parent node strictly inside level k's interface from level k."""
-        child = self.levels[k]
-        self._restrict(k, st.hollow_box(np.asarray(child.lo) + 1, child.hi))
+        self._restrict(k, "covered")
 
     def _advance(self, k: int, hook) -> None:
         level = self.levels[k]
         has_child = k + 1 < len(self.levels)
         if has_child:
+            t0 = time.perf_counter()
             child = self.levels[k + 1]
             old, child.new = child.new, 1 - child.new
-            level.solver.read_state(self._parent_ring_box(child), child.new)
+            level.solver.read_state(child.boxes["parent_ring"], child.new)
+            self.timing["interface"] += time.perf_counter() - t0
         elif hook is not None:
             hook()
-        level.solver.step()
+        t0 = time.perf_counter()
+        try:
+            level.solver.step()
+        except LBMDivergenceError as err:
+            if len(self.levels) == 1:
+                raise
+            raise LBMDivergenceError(f"refinement level {k} (cells 1/{2**k} of level 0's): {err}") from err
+        self.timing[f"level{k}"] += time.perf_counter() - t0
         if has_child:
-            lo, hi = np.asarray(child.lo), np.asarray(child.hi)
-            ring = self._ring_box(child)
+            ring = child.boxes["ring"]
             self._advance(k + 1, hook)
+            t0 = time.perf_counter()
             self._prolong(k + 1, old, child.new, 0.5, ring)
-            self._restrict(k + 1, st.hollow_box(lo + 1, hi, lo + 2, hi - 1))
+            self._restrict(k + 1, "shell")
+            self.timing["interface"] += time.perf_counter() - t0
             self._advance(k + 1, hook)
+            t0 = time.perf_counter()
             self._prolong(k + 1, old, child.new, 1.0, ring)
+            self.timing["interface"] += time.perf_counter() - t0
 
     # ----------------------------------------------------------------------------------- transfers
-    def _ring_box(self, child: Level) -> np.ndarray:
-        """The child's interface ring: its nodes 0 and 2 span along each axis (its own coordinates)."""
-        outer = 2 * child.span + 1
-        return st.hollow_box((0,) * self.dim, outer, (1,) * self.dim, outer - 1)
-
-    def _parent_ring_box(self, child: Level) -> np.ndarray:
-        """Parent cells the ring's interpolation reads: two layers on each side of the interface."""
-        lo, hi = np.asarray(child.lo), np.asarray(child.hi)
-        return st.hollow_box(lo - 1, hi + 2, lo + 1, hi)
+    def _boxes(self, child: Level) -> dict:
+        """The hollow boxes of a child's transfers: `ring` (its interface nodes 0 and 2 span along each axis,
+        its own coordinates), `parent_ring` (the parent cells the ring's interpolation reads: two layers on
+        each side of the interface), `shell` (the parent nodes one cell inside the interface, restricted
+        every step) and `covered` (every parent node strictly inside it)."""
+        lo, hi, outer = np.asarray(child.lo), np.asarray(child.hi), 2 * child.span + 1
+        boxes = {"ring": st.hollow_box((0,) * self.dim, outer, (1,) * self.dim, outer - 1),
+                 "parent_ring": st.hollow_box(lo - 1, hi + 2, lo + 1, hi),
+                 "parent_patch": st.hollow_box(lo - 1, hi + 2),
+                 "shell": st.hollow_box(lo + 1, hi, lo + 2, hi - 1),
+                 "covered": st.hollow_box(lo + 1, hi)}
+        for name in ("shell", "covered"):  # the same parent nodes, as the coinciding child nodes 2 (X - lo)
+            fine = boxes[name].copy()
+            fine[st.B_OFF: st.B_OFF + self.dim], fine[st.B_STRIDE] = -2 * lo, 2
+            boxes[name + "_child"] = fine
+        return boxes
 
     def _prolong(self, k: int, s0: int, s1: int, alpha: float, box: np.ndarray) -> None:
         """Impose on the nodes `box` of level k the parent's state, (1 - alpha) slot s0 + alpha slot s1,
@@ -191,17 +245,14 @@ class RefinedLBM:
                                s0, s1, alpha, parent.tau, child.solver.tau, self._les)
         child.solver.write_state(box, TRANSFER)
 
-    def _restrict(self, k: int, parent_box: np.ndarray) -> None:
-        """Impose on the parent nodes of `parent_box` (parent coordinates) the state of the coinciding
-        nodes of level k (the state its next step collides), rescaled."""
+    def _restrict(self, k: int, region: str) -> None:
+        """Impose on the parent nodes of level k's box `region` ("shell", "covered") the state of the
+        coinciding nodes of level k (the state its next step collides), rescaled."""
         parent, child = self.levels[k - 1].solver, self.levels[k]
-        fine_box = parent_box.copy()
-        fine_box[st.B_OFF: st.B_OFF + self.dim] = -2 * np.asarray(child.lo)
-        fine_box[st.B_STRIDE] = 2
-        child.solver.read_state(fine_box, TRANSFER)
-        self._transfer.restrict(child.solver.state, parent.state, parent_box, np.asarray(child.lo, np.int32),
-                                child.solver.tau, parent.tau, self._les)
-        parent.write_state(parent_box, TRANSFER)
+        child.solver.read_state(child.boxes[region + "_child"], TRANSFER)
+        self._transfer.restrict(child.solver.state, parent.state, child.boxes[region],
+                                np.asarray(child.lo, np.int32), child.solver.tau, parent.tau, self._les)
+        parent.write_state(child.boxes[region], TRANSFER)
 
     # ----------------------------------------------------------------------------------- readouts
     def weights(self, k: int) -> np.ndarray:
@@ -230,6 +281,13 @@ class RefinedLBM:
         """Sum of every level's populations weighted by the volume its nodes own (`weights`), level-0
         units (a uniform level-0 grid at rest: its number of cells)."""
         return sum(float((lv.solver.density() * self.weights(k)).sum()) for k, lv in enumerate(self.levels))
+
+    def total_momentum(self) -> np.ndarray:
+        """Sum of c_i f_i weighted by the volume each node owns (level-0 lattice units, float64 (dim,)):
+        a level's lattice velocity is the same as level 0's, so its momentum density adds as it is."""
+        c = self.root.lattice.c.T.astype(np.float64)
+        return sum(c @ np.tensordot(lv.solver.populations(), self.weights(k), axes=self.dim)
+                   for k, lv in enumerate(self.levels))
 
     def _check_patch(self, k: int, parent_shape: tuple, lo: tuple, hi: tuple) -> None:
         if len(lo) != self.dim or len(hi) != self.dim:
@@ -297,19 +355,24 @@ class _Transfer:
             z0, z1, z2, z3 = st.hollow_segments(bv, self.dim, x, y)
             for s in range(z1 - z0 + z3 - z2):
                 m = st.hollow_cell(bv, self.dim, x, y, z0, z1, z2, s)
-                base = [lo[a] + m[a] // 2 - 1 for a in ti.static(range(self.dim))]
-                odd = [m[a] % 2 for a in ti.static(range(self.dim))]
+                # per axis: a coinciding node (m even) reads 1 parent node, a midpoint the 4 around it
+                odd = ti.Vector([m[a] % 2 for a in ti.static(range(self.dim))])
+                taps = 1
+                for a in ti.static(range(self.dim)):
+                    taps *= 1 + 3 * odd[a]
                 acc = ti.Vector.zero(ti.f32, self.n)
-                for tap in range(4 ** self.dim):  # a run-time loop: 4^3 unrolled taps compile for minutes
-                    w = 1.0
-                    node = [base[a] + (tap >> (2 * a)) % 4 for a in ti.static(range(self.dim))]
+                for tap in range(taps):
+                    rest, w = tap, 1.0
+                    node = ti.Vector([0] * (self.dim + 1))
+                    node[0] = s0
                     for a in ti.static(range(self.dim)):
-                        j = (tap >> (2 * a)) % 4
-                        w *= ti.select(odd[a] == 1, ti.select(j == 1 or j == 2, CUBIC[1], CUBIC[0]),
-                                       ti.select(j == 1, 1.0, 0.0))
-                    if w != 0.0:
-                        acc += w * ((1.0 - alpha) * coarse[ti.Vector([s0] + node)]
-                                    + alpha * coarse[ti.Vector([s1] + node)])
+                        j = rest % (1 + 3 * odd[a])
+                        rest //= 1 + 3 * odd[a]
+                        node[a + 1] = lo[a] + m[a] // 2 + j - odd[a]
+                        w *= ti.select(odd[a] == 1, ti.select(j == 1 or j == 2, CUBIC[1], CUBIC[0]), 1.0)
+                    now = coarse[node]
+                    node[0] = s1
+                    acc += w * ((1.0 - alpha) * now + alpha * coarse[node])
                 fine[ti.Vector([TRANSFER] + m)] = self._rescale(acc, tau0_c, tau0_f, les_coef, 0.5)
 
     @ti.kernel

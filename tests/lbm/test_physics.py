@@ -151,3 +151,35 @@ def test_field_images(tiny2d):
     assert tiny2d.field("vorticity").shape == tiny2d.solver.shape
     with pytest.raises(ValueError, match="unknown field"):
         tiny2d.field("pressure")
+
+
+REFINED = {"dx": 0.04, "window": (1.28, 1.28), "sponge": 0.08, "levels": 2}
+
+
+def test_refined_fluid_keeps_the_env_contract():
+    """Two levels (near-body cells 0.02 m): the same spaces, bit-identical repeated runs on the CPU, the
+    immersed boundary on the finest level, a window move, and the rendered field at the finest cells."""
+    envs = [gymnasium.make("FishFastStart-v0", sim="lbm", lattice="D2Q9", **REFINED) for _ in range(2)]
+    mj = gymnasium.make("FishFastStart-v0", sim="mujoco")
+    assert envs[0].observation_space == mj.observation_space and envs[0].action_space == mj.action_space
+    physics = envs[0].unwrapped.physics
+    assert len(physics.fluid.levels) == 2 and physics.ib.solver is physics.fluid.finest
+    assert physics.near_units.dx == pytest.approx(0.02) and physics.config.near_body_dx == pytest.approx(0.02)
+    runs = []
+    for env in envs:
+        obs, _ = env.reset(seed=3, options={"heading": 0.3, "escape_direction": 1.0})
+        out = [obs]
+        for k in range(6):
+            obs, *_ = env.step(np.full(5, 1.0 if k < 3 else -1.0, np.float32))
+            out.append(obs)
+        env.unwrapped.physics.fluid.shift((1, 0))
+        obs, *_ = env.step(np.zeros(5, np.float32))
+        runs.append(np.array(out + [obs]))
+    np.testing.assert_array_equal(runs[0], runs[1])
+    assert np.isfinite(runs[0]).all() and np.abs(runs[0][-1, 10:15]).max() > 0.1  # the joints moved
+    assert np.abs(physics.fluid_wrench).max() > 0  # the fluid pushes back
+    field = physics.field("vorticity")
+    assert field.shape == (2 * physics.solver.shape[0], 2 * physics.solver.shape[1])
+    assert np.isfinite(field).all() and np.abs(field).max() > 0
+    for env in envs:
+        env.close()

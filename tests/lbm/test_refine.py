@@ -15,8 +15,9 @@ CASES = load_all()
 
 
 def _solver(shape):
-    """A solver with the env's faces (far field + sponge on x/y, free slip on z: its kernels are shared)."""
-    side = bc.Face("far_field", sponge=5)
+    """A solver with the test env's faces (far field + 2-cell sponge on x/y, free slip on z): shared
+    kernels."""
+    side = bc.Face("far_field", sponge=2)
     faces = {"x-": side, "x+": side, "y-": side, "y+": side}
     if len(shape) == 3:
         faces.update({"z-": "free_slip", "z+": "free_slip"})

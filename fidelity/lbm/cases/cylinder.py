@@ -31,6 +31,7 @@ from fidelity.lbm import geometry
 from fidelity.lbm.cases import register, row
 from fidelity.lbm.cases.ib_flow import ramp_in, run_with_forces, tail_mean, write_history
 from fidelity.lbm.immersed import ImmersedBoundary
+from fidelity.lbm.refine import RefinedLBM
 from fidelity.lbm.solver import LBMSolver
 from fidelity.lbm.units import Units
 
@@ -49,11 +50,11 @@ QUICK_RESOLUTION, QUICK_DURATION = 10, 3.5
 # acoustic ringing of the channel (≈ ±0.5 % in C_D). The lift still rings by ±50 % of its tiny value at
 # 3.5 s (C_L 0.006 there, 0.0135 at 8 s), so the quick run checks C_D only; C_L is checked in full runs.
 QUICK_TOLERANCE = {"C_D": 0.07}
+PATCH = ((0.08, 0.04), (0.60, 0.37))  # m: the refined box of cylinder_refined (cylinder and near wake)
 
 
-def channel(resolution: int, re: float, u_lattice: float, retraction: float, kernel: str, iterations: int,
-            collision: str):
-    """Solver, immersed boundary, units, coefficient scale (½ ρ U² D, lattice) and inflow profile (ny, 2)."""
+def _channel_setup(resolution: int, re: float, u_lattice: float):
+    """Units, grid shape, faces and inflow profile (ny, 2) of the channel at `resolution` cells per D."""
     if resolution < 4 or (resolution * 41) % 10:
         raise ValueError(f"resolution {resolution} cells per D must be >= 4 and make 0.41 m a whole number "
                          "of cells (a multiple of 10 works)")
@@ -61,21 +62,63 @@ def channel(resolution: int, re: float, u_lattice: float, retraction: float, ker
     u_mean = re * NU / D
     units = Units.from_speed(dx, u_mean, lattice_speed=u_lattice, nu=NU, rho=1.0)
     units.check_mach(1.5 * u_mean)
-    nx, ny = round(LENGTH / dx), round(H / dx)
-    y = (np.arange(ny) + 0.5) * dx
-    profile = np.zeros((ny, 2))
-    profile[:, 0] = units.velocity_to_lattice(1.5 * u_mean) * 4 * y * (H - y) / H**2
+    shape = (round(LENGTH / dx), round(H / dx))
+    profile = np.zeros((shape[1], 2))
+    profile[:, 0] = inflow(units, (np.arange(shape[1]) + 0.5) * dx, u_mean)
     faces = {"x-": bc.Face("velocity_inlet"), "x+": bc.Face("outflow"),
              "y-": "bounce_back", "y+": "bounce_back"}
-    solver = LBMSolver((nx, ny), lattice="D2Q9", nu=units.nu_lattice, collision=collision, smagorinsky=None,
-                       boundaries=bc.Boundaries(faces=faces))
+    return units, shape, bc.Boundaries(faces=faces), profile
+
+
+def inflow(units: Units, y: np.ndarray, u_mean: float) -> np.ndarray:
+    """Parabolic inflow speed (lattice units) at heights y (m)."""
+    return units.velocity_to_lattice(1.5 * u_mean) * 4 * y * (H - y) / H**2
+
+
+def channel(resolution: int, re: float, u_lattice: float, retraction: float, kernel: str, iterations: int,
+            collision: str):
+    """Solver, immersed boundary, units, coefficient scale (½ ρ U² D, lattice) and the marker's inflow
+    velocities (n, 2)."""
+    units, shape, faces, profile = _channel_setup(resolution, re, u_lattice)
+    solver = LBMSolver(shape, lattice="D2Q9", nu=units.nu_lattice, collision=collision, smagorinsky=None,
+                       boundaries=faces)
     solver.set_wall_velocity("x-", profile)
-    solver.initialize(1.0, np.broadcast_to(profile, (nx, ny, 2)))
-    centre = (XC / dx - 0.5, YC / dx - 0.5)
+    solver.initialize(1.0, np.broadcast_to(profile, shape + (2,)))
+    centre = (XC / units.dx - 0.5, YC / units.dx - 0.5)
     markers = geometry.circle(centre, resolution / 2, 1.0, retraction=retraction)
     ib = ImmersedBoundary(solver, markers, kernel=kernel, iterations=iterations)
-    scale = 0.5 * units.velocity_to_lattice(u_mean) ** 2 * resolution
-    return solver, ib, units, scale, profile
+    rows_y = np.clip(np.round(ib.positions[:, 1]).astype(int), 0, len(profile) - 1)
+    scale = 0.5 * units.velocity_to_lattice(re * NU / D) ** 2 * resolution
+    return solver, ib, units, scale, profile[rows_y]
+
+
+def refined_channel(resolution: int, re: float, u_lattice: float, retraction: float, kernel: str,
+                    iterations: int, collision: str):
+    """As `channel`, with the channel at resolution / 2 cells per D and the cylinder and its near wake
+    (PATCH) in a refined patch at `resolution`, where the immersed boundary lives; units and scale are the
+    patch's. Returns (RefinedLBM, ib, units, scale, marker inflow velocities)."""
+    units, shape, faces, profile = _channel_setup(resolution // 2, re, u_lattice)
+    dx = units.dx
+    lo = tuple(int(round(v / dx)) for v in PATCH[0])
+    hi = tuple(int(round(v / dx)) for v in PATCH[1])
+    fluid = RefinedLBM(shape, lattice="D2Q9", nu=units.nu_lattice, collision=collision, smagorinsky=None,
+                       boundaries=faces, patches=[(lo, hi)])
+    fluid.root.set_wall_velocity("x-", profile)
+    u_mean = re * NU / D
+    for level in fluid.levels:
+        y = (level.coordinates()[1] + 0.5) * dx
+        vel = np.zeros(level.solver.shape + (2,))
+        vel[..., 0] = inflow(units, y, u_mean)[None, :]
+        level.solver.initialize(1.0, vel)
+    fluid.sync()
+    fine = Units(dx=dx / 2, dt=units.dt / 2, nu=NU, rho=1.0)
+    centre = (2 * (XC / dx - 0.5 - lo[0]), 2 * (YC / dx - 0.5 - lo[1]))
+    markers = geometry.circle(centre, resolution / 2, 1.0, retraction=retraction)
+    ib = ImmersedBoundary(fluid.finest, markers, kernel=kernel, iterations=iterations)
+    y_markers = (lo[1] + ib.positions[:, 1] / 2 + 0.5) * dx
+    start = np.stack([inflow(units, y_markers, u_mean), np.zeros(len(y_markers))], axis=1)
+    scale = 0.5 * fine.velocity_to_lattice(u_mean) ** 2 * resolution
+    return fluid, ib, fine, scale, start
 
 
 def strouhal(t: np.ndarray, signal: np.ndarray, u: float, d: float) -> float:
@@ -90,16 +133,19 @@ def strouhal(t: np.ndarray, signal: np.ndarray, u: float, d: float) -> float:
 
 def measure(resolution: int, re: float, duration: float, out: Path, u_lattice: float = 0.04,
             retraction: float = geometry.BREUGEM_RETRACTION, kernel: str = "roma3", iterations: int = 3,
-            collision: str = "regularized", ramp: float = 2.0) -> dict:
-    """Run one resolution; returns the measured quantities and writes the force history."""
-    solver, ib, units, scale, profile = channel(resolution, re, u_lattice, retraction, kernel, iterations,
-                                                collision)
-    steps = units.steps(duration)
-    rows_y = np.clip(np.round(ib.positions[:, 1]).astype(int), 0, len(profile) - 1)
-    move = ramp_in(ib, profile[rows_y], units.steps(ramp))  # from the local inflow velocity to rest
-    n, coeff = run_with_forces(solver, ib, steps, scale, every=max(1, steps // 1000), move=move)
+            collision: str = "regularized", ramp: float = 2.0, refined: bool = False) -> dict:
+    """Run one resolution (refined: `resolution` in a patch around the cylinder, half of it elsewhere);
+    returns the measured quantities and writes the force history."""
+    build = refined_channel if refined else channel
+    fluid, ib, units, scale, start = build(resolution, re, u_lattice, retraction, kernel, iterations,
+                                           collision)
+    per = 2 if refined else 1  # finest steps per level-0 step
+    steps = per * units.steps(duration / per)
+    move = ramp_in(ib, start, units.steps(ramp))  # from the local inflow velocity to rest
+    every = per * max(1, steps // (1000 * per))
+    n, coeff = run_with_forces(fluid, ib, steps, scale, every=every, move=move)
     t = n * units.dt
-    write_history(Path(out) / f"cylinder_re{re:g}_n{resolution}.csv",
+    write_history(Path(out) / f"cylinder{'_refined' if refined else ''}_re{re:g}_n{resolution}.csv",
                   {"t_s": t, "C_D": coeff[:, 0], "C_L": coeff[:, 1]})
     if re == 20:
         cd, cl = tail_mean(coeff, 0.2)
@@ -107,6 +153,26 @@ def measure(resolution: int, re: float, duration: float, out: Path, u_lattice: f
     half = t >= t[-1] / 2
     return {"C_D max": coeff[half, 0].max(), "C_L max": coeff[half, 1].max(),
             "St": strouhal(t[half], coeff[half, 1], re * NU / D, D)}
+
+
+@register("cylinder_refined")
+def run_refined(quick: bool, out: Path, duration: float | None = None, resolution: int | None = None,
+                **options) -> list[dict]:
+    """Schäfer–Turek 2D-1 with the cylinder in a refined patch (PATCH, `resolution` cells per D; the
+    channel at half of it) against the uniform grid at `resolution`: C_D in the accepted band (full runs)
+    and within 1 % of the uniform grid's."""
+    n = int(resolution or (QUICK_RESOLUTION * 2 if quick else FULL_RESOLUTIONS[-1]))
+    duration = duration or (QUICK_DURATION if quick else 8.0)
+    cd = measure(n, 20, duration, out, refined=True, **options)["C_D"]
+    cd_uniform = measure(n, 20, duration, out, **options)["C_D"]
+    ref, lo, hi = REFERENCE[20]["C_D"]
+    name = f"C_D Re=20, cylinder in a {n} cells/D patch, channel {n // 2}"
+    rows = [row("cylinder_refined", f"{name} / uniform {n} cells/D ({duration:g} s)", cd_uniform, cd,
+                tol=0.01)]
+    if not quick:
+        rows.append(row("cylinder_refined", name, ref, cd, passed=bool(lo <= cd <= hi),
+                        note=f"band {lo}-{hi}"))
+    return rows
 
 
 @register("cylinder")

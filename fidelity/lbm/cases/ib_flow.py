@@ -16,27 +16,40 @@ import numpy as np
 from fidelity.lbm.immersed import ImmersedBoundary
 
 
-def run_with_forces(solver, ib: ImmersedBoundary, steps: int, scale: float, every: int = 10,
+def run_with_forces(fluid, ib: ImmersedBoundary, steps: int, scale: float, every: int = 10,
                     move: Callable[[int], None] | None = None) -> tuple[np.ndarray, np.ndarray]:
     """Advance `steps` IB-coupled steps; returns (step numbers, coefficients (k, dim)) every `every` steps.
 
+    fluid: an LBMSolver, or a RefinedLBM with the IB on its finest level (steps and `every` then count
+    finest-level steps and must be whole level-0 steps, multiples of 2^(levels - 1)).
     move(step): optional hook called before each apply() (e.g. `ib.set_markers` for a moving body).
     The coefficient is the force of the fluid on body 0 from its markers divided by `scale`; the
     internal-fluid term is zero for the steady rigid motions these cases use (fixed or constant speed).
     """
-    if hasattr(solver, "force_box"):
-        solver.force_box = ib.box()
-    rec_steps, rec = [], []
-    for n in range(1, steps + 1):
+    refined = hasattr(fluid, "levels")
+    solver, per = (fluid.finest, 2 ** (len(fluid.levels) - 1)) if refined else (fluid, 1)
+    if steps % per or every % per:
+        raise ValueError(f"steps ({steps}) and every ({every}) must be multiples of {per} finest steps")
+    done = 0
+
+    def apply() -> None:
+        nonlocal done
+        done += 1
         if move is not None:
-            move(n)
-            if hasattr(solver, "force_box"):
-                solver.force_box = ib.box()
+            move(done)
+        solver.force_box = ib.box()
         ib.apply()
-        solver.step()
-        if n % every == 0 or n == steps:
+
+    rec_steps, rec = [], []
+    while done < steps:
+        if refined:
+            fluid.step(1, before_finest=apply)
+        else:
+            apply()
+            fluid.step()
+        if done % every == 0 or done == steps:
             force, _ = ib.body_wrench()
-            rec_steps.append(n)
+            rec_steps.append(done)
             rec.append(force[0] / scale)
     return np.array(rec_steps), np.array(rec)
 

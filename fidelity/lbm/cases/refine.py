@@ -4,6 +4,7 @@
   its middle half (x rounded up to 4 k + 3 cells), against the uniform grid of 2N cells (the patch's
   spacing) at the same time: the L2 velocity difference over the whole domain (each node weighted by the
   volume it owns, RefinedLBM.weights) and the kinetic energy ratio, both within 1 %.
+  A second run moves the window (RefinedLBM.shift) by one level-0 cell halfway through.
   Regularized collision (the production operator): the interface carries a cell's state up to second
   order, which the regularized operators collide exactly; with BGK the dropped higher-order
   (non-hydrodynamic) content gave a 0.5-0.9 % difference that did not shrink with N (measured).
@@ -47,9 +48,10 @@ def _start(solver, coords, u0, k, spacing):
 
 
 def refined_tgv(n: int, dim: int, nu: float = 0.02, u0: float = 0.04, decay_times: float = 1.0,
-                nz: int = 8) -> tuple[float, float, int]:
+                nz: int = 8, move: bool = False) -> tuple[float, float, int]:
     """(L2 velocity difference, kinetic energy ratio, steps) of the refined run against the uniform grid
-    of twice the resolution (module doc)."""
+    of twice the resolution (module doc); move: halfway, both move by one level-0 cell along x (the
+    refined one through RefinedLBM.shift, as a moving window: nodes enter the patch from its parent)."""
     lattice = "D2Q9" if dim == 2 else "D3Q19"
     shape = (n, n) if dim == 2 else (n, n, nz)
     lo = tuple([n // 4, n // 4] + ([2] if dim == 3 else []))
@@ -65,8 +67,14 @@ def refined_tgv(n: int, dim: int, nu: float = 0.02, u0: float = 0.04, decay_time
     fine.force_box = None
     _start(fine, [np.arange(2 * s) / 2 for s in shape], u0, k, 0.5)
     steps = int(round(decay_times / (2 * nu * k * k)))
-    refined.step(steps)
-    fine.step(2 * steps)
+    half = steps // 2 if move else steps
+    refined.step(half)
+    fine.step(2 * half)
+    if move:
+        refined.shift((1,) + (0,) * (dim - 1))
+        fine.shift((2,) + (0,) * (dim - 1))
+        refined.step(steps - half)
+        fine.step(2 * (steps - half))
     u_fine = fine.velocity()
     diff2 = norm2 = energy = energy_fine = 0.0
     for index, level in enumerate(refined.levels):
@@ -94,11 +102,12 @@ def _pad_to(a: np.ndarray, shape: tuple) -> np.ndarray:
 @register("refine_tgv")
 def refine_tgv(quick: bool = False, out=None):
     """Taylor-Green vortex with a refined patch against the uniform fine grid (D2Q9; full: also D3Q19)."""
-    runs = [(2, 16, 0.5)] if quick else [(2, 32, 1.0), (3, 16, 1.0)]
+    runs = [(2, 16, 0.5, True)] if quick else [(2, 32, 1.0, False), (2, 32, 1.0, True), (3, 16, 1.0, False)]
     rows = []
-    for dim, n, decay in runs:
-        l2, energy, steps = refined_tgv(n, dim, decay_times=decay)
+    for dim, n, decay, move in runs:
+        l2, energy, steps = refined_tgv(n, dim, decay_times=decay, move=move)
         name = f"D{dim}Q{9 if dim == 2 else 19} N={n}, patch 2x, {steps} steps"
+        name += ", moved halfway" if move else ""
         rows.append(row("refine_tgv", f"L2 velocity difference vs uniform 2N grid, {name}", 0.0, l2,
                         passed=l2 <= 0.01))
         rows.append(row("refine_tgv", f"kinetic energy / uniform 2N grid, {name}", 1.0, energy, tol=0.01))

@@ -112,6 +112,7 @@ RESOLUTIONS = {
     "gpu": {"dx": 0.005, "arch": "auto"},  # for a CUDA machine
     "refined": {"dx": 0.02, "levels": 2},  # near-body 0.01 m in a box around the fish
     "refined2": {"dx": 0.02, "levels": 3},  # near-body 0.005 m
+    "refined3": {"dx": 0.02, "levels": 4},  # near-body 0.0025 m: for convergence checks (minutes per s)
 }
 
 
@@ -259,13 +260,13 @@ class LBMFishPhysics(FishBody):
             c = (centre - origin) / spacing  # the window's centre in parent cells
             lo = np.floor(c - h / (cfg.dx * spacing)).astype(int)
             hi = np.ceil(c + h / (cfg.dx * spacing)).astype(int)
+            lo, hi = (np.asarray(v) for v in round_patch(lo, hi))
             inside = np.all(lo[:2] >= sponge + 2) and np.all(hi[:2] <= np.asarray(shape[:2]) - sponge - 3)
             if k == 1 and not inside:
                 raise ValueError(f"the refined box around the fish ({2 * h[0]:.2f} m) overlaps the window's "
                                  f"sponge; enlarge `window` (now {cfg.window} m) or lower `patch_margin`")
-            lo, hi = round_patch(lo, hi)
-            patches.append((lo, hi))
-            origin, spacing = origin + spacing * np.asarray(lo), spacing / 2
+            patches.append((tuple(lo), tuple(hi)))
+            origin, spacing = origin + spacing * lo, spacing / 2
         return patches
 
     def _near_cells(self, window_cells: np.ndarray) -> np.ndarray:

@@ -351,9 +351,8 @@ class _Transfer:
         level."""
         for t in range(st.box_lines(box, st.B_LO, st.B_HI)):
             bv = ti.Vector([box[j] for j in ti.static(range(st.N_BPARAMS))], dt=ti.i32)
-            x, y, _, _ = st.box_line(bv, st.B_LO, st.B_HI, self.dim, t)
-            z0, z1, z2, z3 = st.hollow_segments(bv, self.dim, x, y)
-            for s in range(z1 - z0 + z3 - z2):
+            x, y, z0, z1, z2, n = st.hollow_line(bv, self.dim, t)
+            for s in range(n):
                 m = st.hollow_cell(bv, self.dim, x, y, z0, z1, z2, s)
                 # per axis: a coinciding node (m even) reads 1 parent node, a midpoint the 4 around it
                 odd = ti.Vector([m[a] % 2 for a in ti.static(range(self.dim))])
@@ -382,9 +381,8 @@ class _Transfer:
         node 2 (X - lo), rescaled to the coarse level."""
         for t in range(st.box_lines(box, st.B_LO, st.B_HI)):
             bv = ti.Vector([box[j] for j in ti.static(range(st.N_BPARAMS))], dt=ti.i32)
-            x, y, _, _ = st.box_line(bv, st.B_LO, st.B_HI, self.dim, t)
-            z0, z1, z2, z3 = st.hollow_segments(bv, self.dim, x, y)
-            for s in range(z1 - z0 + z3 - z2):
+            x, y, z0, z1, z2, n = st.hollow_line(bv, self.dim, t)
+            for s in range(n):
                 X = st.hollow_cell(bv, self.dim, x, y, z0, z1, z2, s)
                 m = [2 * (X[a] - lo[a]) for a in ti.static(range(self.dim))]
                 state = fine[ti.Vector([TRANSFER] + m)]

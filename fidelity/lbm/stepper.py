@@ -131,6 +131,15 @@ def hollow_segments(box: ti.template(), dim: ti.template(), x, y):
 
 
 @ti.func
+def hollow_line(box: ti.template(), dim: ti.template(), t):
+    """Task t of box_lines(box, B_LO, B_HI) of a hollow box: its line (x, y), the z segments of
+    hollow_segments and the number of cells of the line outside the inner box."""
+    x, y, _, _ = box_line(box, B_LO, B_HI, dim, t)
+    z0, z1, z2, z3 = hollow_segments(box, dim, x, y)
+    return x, y, z0, z1, z2, z1 - z0 + z3 - z2
+
+
+@ti.func
 def hollow_cell(box: ti.template(), dim: ti.template(), x, y, z0, z1, z2, s):
     """Cell pos = B_OFF + B_STRIDE X (list of dim) of the s-th z of line (x, y) (hollow_segments)."""
     z = ti.select(s < z1 - z0, z0 + s, z2 + s - (z1 - z0))
@@ -739,9 +748,8 @@ class Stepper:
         hollow box `box` (B_LO)."""
         for t in range(box_lines(box, B_LO, B_HI)):
             iv, bv = self._local(ip, N_IPARAMS, ti.i32), self._local(box, N_BPARAMS, ti.i32)
-            x, y, _, _ = box_line(bv, B_LO, B_HI, self.dim, t)
-            z0, z1, z2, z3 = hollow_segments(bv, self.dim, x, y)
-            for s in range(z1 - z0 + z3 - z2):
+            x, y, z0, z1, z2, n = hollow_line(bv, self.dim, t)
+            for s in range(n):
                 pos = hollow_cell(bv, self.dim, x, y, z0, z1, z2, s)
                 g = [self._pull(f, wall, iv, p, ph, i, False, pos, False)[0]
                      for i in ti.static(range(self.lattice.q))]
@@ -760,9 +768,8 @@ class Stepper:
         for t in range(box_lines(box, B_LO, B_HI)):
             iv, bv = self._local(ip, N_IPARAMS, ti.i32), self._local(box, N_BPARAMS, ti.i32)
             fv = self._local(fp, N_FPARAMS, ti.f32)
-            x, y, _, _ = box_line(bv, B_LO, B_HI, self.dim, t)
-            z0, z1, z2, z3 = hollow_segments(bv, self.dim, x, y)
-            for s in range(z1 - z0 + z3 - z2):
+            x, y, z0, z1, z2, n = hollow_line(bv, self.dim, t)
+            for s in range(n):
                 pos = hollow_cell(bv, self.dim, x, y, z0, z1, z2, s)
                 m = src[ti.Vector([slot] + pos)]
                 drho = m[0]

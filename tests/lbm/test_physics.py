@@ -123,6 +123,11 @@ def test_bad_options_are_refused_with_the_valid_ones():
     with pytest.raises(ValueError, match="unknown lattice"):
         make_config("cpu", lattice="D3Q27")
     assert make_config("fine").dx == 0.01 and make_config("gpu").arch == "auto"
+    assert make_config("refined2").near_body_dx == pytest.approx(0.005)
+    with pytest.raises(ValueError, match="levels must be >= 1 and patch_margin >= 4"):
+        make_config("cpu", levels=0)
+    with pytest.raises(ValueError, match="overlaps the window's sponge"):
+        LBMFishPhysics(lattice="D2Q9", levels=2, **TINY)  # a 0.8 m window cannot hold the refined box
 
 
 def test_divergence_names_time_step_and_velocity():
@@ -157,22 +162,22 @@ REFINED = {"dx": 0.04, "window": (1.28, 1.28), "sponge": 0.08, "levels": 2}
 
 
 def test_refined_fluid_keeps_the_env_contract():
-    """Two levels (near-body cells 0.02 m): the same spaces, bit-identical repeated runs on the CPU, the
-    immersed boundary on the finest level, a window move, and the rendered field at the finest cells."""
-    envs = [gymnasium.make("FishFastStart-v0", sim="lbm", lattice="D2Q9", **REFINED) for _ in range(2)]
+    """Two levels (near-body cells 0.02 m): the same spaces, a bit-identical rerun after reset on the CPU,
+    the immersed boundary on the finest level, a window move, and the rendered field at the finest cells."""
+    env = gymnasium.make("FishFastStart-v0", sim="lbm", lattice="D2Q9", **REFINED)
     mj = gymnasium.make("FishFastStart-v0", sim="mujoco")
-    assert envs[0].observation_space == mj.observation_space and envs[0].action_space == mj.action_space
-    physics = envs[0].unwrapped.physics
+    assert env.observation_space == mj.observation_space and env.action_space == mj.action_space
+    physics = env.unwrapped.physics
     assert len(physics.fluid.levels) == 2 and physics.ib.solver is physics.fluid.finest
     assert physics.near_units.dx == pytest.approx(0.02) and physics.config.near_body_dx == pytest.approx(0.02)
     runs = []
-    for env in envs:
+    for _ in range(2):
         obs, _ = env.reset(seed=3, options={"heading": 0.3, "escape_direction": 1.0})
         out = [obs]
         for k in range(6):
             obs, *_ = env.step(np.full(5, 1.0 if k < 3 else -1.0, np.float32))
             out.append(obs)
-        env.unwrapped.physics.fluid.shift((1, 0))
+        physics.fluid.shift((1, 0))
         obs, *_ = env.step(np.zeros(5, np.float32))
         runs.append(np.array(out + [obs]))
     np.testing.assert_array_equal(runs[0], runs[1])
@@ -181,5 +186,4 @@ def test_refined_fluid_keeps_the_env_contract():
     field = physics.field("vorticity")
     assert field.shape == (2 * physics.solver.shape[0], 2 * physics.solver.shape[1])
     assert np.isfinite(field).all() and np.abs(field).max() > 0
-    for env in envs:
-        env.close()
+    env.close()

@@ -1,0 +1,115 @@
+"""Does the fish's C-start converge with the near-body cell size? (issue 13; SI units, world frame.)
+
+Three fixed controllers in the env (`sim="lbm"`, seed 0, heading 0, 1 s episodes): the calibrated baseline
+C-start towards 60° and 150°, and the bang-bang C-start of fish_momentum (every joint +60° for 0.2 s, −60°
+for 0.2 s, then straight; goal 60°), each at every preset of `presets` (comma-separated names of
+physics.RESOLUTIONS). Per run: the final heading change, the centre of mass's displacement along the goal
+(BL), its peak speed (BL/s) and its peak acceleration along the goal (BL/s², from the control-step
+velocities). Rows:
+- every refined preset against the uniform preset of the same near-body spacing, when both ran (the
+  hierarchy must reproduce the uniform grid): displacement and peak speed within 10 %, heading within 3°;
+- `default` against the run of the finest near-body spacing (the convergence criterion of issue 13), with
+  the same tolerances.
+Each episode's history is written to out/fish_convergence_<preset>_<controller>.csv.
+"""
+
+from __future__ import annotations
+
+import math
+from pathlib import Path
+
+import gymnasium
+import numpy as np
+
+from fidelity.lbm.cases import register, row
+from fidelity.lbm.cases.ib_flow import write_history
+from fidelity.lbm.physics import make_config
+
+BODY_LENGTH = 0.32  # m
+CONTROL_DT = 0.02  # s
+
+
+def bang_bang(step: int) -> np.ndarray:
+    """Actions of the bang-bang C-start at control step `step` (0.2 s each side, then straight)."""
+    t = step * CONTROL_DT
+    return np.full(5, 1.0 if t < 0.2 else -1.0 if t < 0.4 else 0.0, np.float32)
+
+
+CONTROLLERS = {"baseline60": 60.0, "baseline150": 150.0, "bangbang": 60.0}  # goal direction, deg
+
+
+def episode(preset: str, controller: str, lattice: str = "D3Q19") -> dict[str, np.ndarray]:
+    """One episode's history: t (s), com (n, 2) m, com_vel (n, 2) m/s, heading (rad, unwrapped)."""
+    import training  # noqa: F401  (registers the env)
+    from models.baseline import BaselineController
+
+    goal = math.radians(CONTROLLERS[controller])
+    env = gymnasium.make("FishFastStart-v0", sim="lbm", resolution=preset, lattice=lattice)
+    obs, _ = env.reset(seed=0, options={"heading": 0.0, "escape_direction": goal})
+    policy = BaselineController.for_env(env) if controller.startswith("baseline") else None
+    states, done, step = [env.unwrapped.state], False, 0
+    while not done:
+        action = policy.predict(obs)[0] if policy else bang_bang(step)
+        obs, _, terminated, truncated, _ = env.step(action)
+        states.append(env.unwrapped.state)
+        done, step = terminated or truncated, step + 1
+    env.close()
+    return {"t": np.array([s.time for s in states]), "com": np.array([s.com_pos[:2] for s in states]),
+            "com_vel": np.array([s.com_vel[:2] for s in states]),
+            "heading": np.unwrap([s.heading for s in states])}
+
+
+def metrics(h: dict[str, np.ndarray], goal_deg: float) -> dict[str, float]:
+    """Heading change (deg), displacement along the goal (BL), peak speed (BL/s), peak acceleration
+    along the goal (BL/s^2)."""
+    p = np.array([math.cos(math.radians(goal_deg)), math.sin(math.radians(goal_deg))])
+    along = h["com_vel"] @ p
+    return {"heading change (deg)": math.degrees(h["heading"][-1] - h["heading"][0]),
+            "displacement (BL)": float((h["com"][-1] - h["com"][0]) @ p) / BODY_LENGTH,
+            "peak speed (BL/s)": float(np.linalg.norm(h["com_vel"], axis=1).max()) / BODY_LENGTH,
+            "peak acceleration (BL/s^2)": float(np.diff(along).max() / CONTROL_DT) / BODY_LENGTH}
+
+
+def _agreement(name: str, got: dict, ref: dict) -> list[dict]:
+    """Rows comparing the metrics `got` with `ref` (module doc's tolerances); every metric in the note."""
+    note = "measured " + ", ".join(f"{k} {v:.4g}" for k, v in got.items())
+    note += "; reference " + ", ".join(f"{k} {v:.4g}" for k, v in ref.items())
+    rows = [row("fish_convergence", f"{key}, {name}", ref[key], got[key], tol=0.10, note=note)
+            for key in ("displacement (BL)", "peak speed (BL/s)")]
+    diff = got["heading change (deg)"] - ref["heading change (deg)"]
+    rows.append(row("fish_convergence", f"heading change (deg), {name}", ref["heading change (deg)"],
+                    got["heading change (deg)"], passed=abs(diff) <= 3.0, note=note))
+    return rows
+
+
+@register("fish_convergence")
+def convergence(quick: bool, out: Path, presets: str = "fine,refined,refined2", default: str = "refined",
+                controllers: str = "baseline60,baseline150,bangbang", lattice: str = "D3Q19") -> list[dict]:
+    """Rows of the module doc; quick: the baseline at 60 deg only, D2Q9, presets fine and refined."""
+    if quick:
+        presets, controllers, lattice = "fine,refined", "baseline60", "D2Q9"
+    names, ctrls = presets.split(","), controllers.split(",")
+    spacing = {n: make_config(n).near_body_dx for n in names}
+    levels = {n: make_config(n).levels for n in names}
+    results = {}
+    for ctrl in ctrls:
+        for name in names:
+            h = episode(name, ctrl, lattice)
+            write_history(Path(out) / f"fish_convergence_{name}_{ctrl}.csv",
+                          {"t_s": h["t"], "x_m": h["com"][:, 0], "y_m": h["com"][:, 1],
+                           "vx_m_s": h["com_vel"][:, 0], "vy_m_s": h["com_vel"][:, 1],
+                           "heading_rad": h["heading"]})
+            results[name, ctrl] = metrics(h, CONTROLLERS[ctrl])
+    rows = []
+    finest = min(names, key=lambda n: (spacing[n], -levels[n]))
+    for ctrl in ctrls:
+        for name in names:
+            uniform = [u for u in names if levels[u] == 1 and math.isclose(spacing[u], spacing[name])]
+            if levels[name] > 1 and uniform:
+                rows += _agreement(f"{lattice} {ctrl}, {name} vs uniform {uniform[0]} (near-body "
+                                   f"{spacing[name]:g} m)", results[name, ctrl], results[uniform[0], ctrl])
+            if name == default and default != finest:
+                rows += _agreement(f"{lattice} {ctrl}, default {name} ({spacing[name]:g} m) vs finest "
+                                   f"{finest} ({spacing[finest]:g} m)", results[name, ctrl],
+                                   results[finest, ctrl])
+    return rows

@@ -63,10 +63,11 @@ def test_state_read_and_write_make_one_step(shape):
 
 
 def test_uniform_flow_passes_the_interface_unchanged():
+    """Set on the parent only and prolonged into the patch, a uniform stream stays uniform on every node."""
     refined = RefinedLBM((32, 24), lattice="D2Q9", nu=0.02, smagorinsky=0.1, patches=[((8, 6), (23, 17))])
     u = np.array([0.05, -0.03])
-    for level in refined.levels:
-        level.solver.initialize(1.0, np.broadcast_to(u, level.solver.shape + (2,)))
+    refined.root.initialize(1.0, np.broadcast_to(u, refined.root.shape + (2,)))
+    refined.prolong_all(1)  # the patch starts from its parent's flow
     refined.sync()
     refined.step(12)
     for k, level in enumerate(refined.levels):

@@ -221,16 +221,18 @@ class RefinedLBM:
 
     # ----------------------------------------------------------------------------------- transfers
     def _boxes(self, child: Level) -> dict:
-        """The hollow boxes of a child's transfers: `ring` (its interface nodes 0 and 2 span along each axis,
-        its own coordinates), `parent_ring` (the parent cells the ring's interpolation reads: two layers on
-        each side of the interface), `shell` (the parent nodes one cell inside the interface, restricted
-        every step) and `covered` (every parent node strictly inside it)."""
+        """The patch corner `lo` (int32) and the hollow boxes of a child's transfers: `ring` (its interface
+        nodes 0 and 2 span along each axis, its own coordinates), `parent_ring` (the parent cells the
+        ring's interpolation reads: two layers on each side of the interface), `parent_patch` (all parent
+        cells the patch's interpolation may read), `shell` (the parent nodes one cell inside the interface,
+        restricted every step) and `covered` (every parent node strictly inside it); `shell_child` and
+        `covered_child` walk the coinciding child nodes."""
         lo, hi, outer = np.asarray(child.lo), np.asarray(child.hi), 2 * child.span + 1
         boxes = {"ring": st.hollow_box((0,) * self.dim, outer, (1,) * self.dim, outer - 1),
                  "parent_ring": st.hollow_box(lo - 1, hi + 2, lo + 1, hi),
                  "parent_patch": st.hollow_box(lo - 1, hi + 2),
                  "shell": st.hollow_box(lo + 1, hi, lo + 2, hi - 1),
-                 "covered": st.hollow_box(lo + 1, hi)}
+                 "covered": st.hollow_box(lo + 1, hi), "lo": lo.astype(np.int32)}
         for name in ("shell", "covered"):  # the same parent nodes, as the coinciding child nodes 2 (X - lo)
             fine = boxes[name].copy()
             fine[st.B_OFF: st.B_OFF + self.dim], fine[st.B_STRIDE] = -2 * lo, 2
@@ -241,7 +243,7 @@ class RefinedLBM:
         """Impose on the nodes `box` of level k the parent's state, (1 - alpha) slot s0 + alpha slot s1,
         interpolated and rescaled."""
         parent, child = self.levels[k - 1].solver, self.levels[k]
-        self._transfer.prolong(parent.state, child.solver.state, box, np.asarray(child.lo, np.int32),
+        self._transfer.prolong(parent.state, child.solver.state, box, child.boxes["lo"],
                                s0, s1, alpha, parent.tau, child.solver.tau, self._les)
         child.solver.write_state(box, TRANSFER)
 
@@ -251,7 +253,7 @@ class RefinedLBM:
         parent, child = self.levels[k - 1].solver, self.levels[k]
         child.solver.read_state(child.boxes[region + "_child"], TRANSFER)
         self._transfer.restrict(child.solver.state, parent.state, child.boxes[region],
-                                np.asarray(child.lo, np.int32), child.solver.tau, parent.tau, self._les)
+                                child.boxes["lo"], child.solver.tau, parent.tau, self._les)
         parent.write_state(child.boxes[region], TRANSFER)
 
     # ----------------------------------------------------------------------------------- readouts

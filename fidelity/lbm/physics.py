@@ -444,8 +444,7 @@ class LBMFishPhysics(FishBody):
         if gap < 4:
             raise RuntimeError(f"t = {self.data.time:.3f} s: the fish came within {gap:.1f} cells of the "
                                "finest refined box's interface (needs 4: kernel support and the interface "
-                               "layers); "
-                               f"raise `patch_margin` (now {self.config.patch_margin})")
+                               f"layers); raise `patch_margin` (now {self.config.patch_margin})")
 
     def outline(self) -> np.ndarray:
         """The fish's horizontal outline now, (K, 2) world m (nose, left side, fin, right side)."""

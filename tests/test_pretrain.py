@@ -5,6 +5,7 @@ import os
 import signal
 import subprocess
 import sys
+import tarfile
 import time
 import zipfile
 
@@ -35,33 +36,69 @@ def test_short_run_writes_model_and_config(tmp_path):
     assert again.returncode != 0 and "not empty" in again.stderr
 
 
-def test_kill_and_resume_continues_step_count(tmp_path):
+def csv_steps(path):
+    return [int(line.split(",")[0]) for line in path.read_text().splitlines()[1:]]
+
+
+def scalar_events(tb):
+    """(tag, step) of every scalar TensorBoard event under `tb`, all event files together."""
+    from tensorboard.backend.event_processing.event_file_loader import EventFileLoader
+
+    return [(value.tag, event.step) for path in tb.rglob("*tfevents*")
+            for event in EventFileLoader(str(path)).Load() for value in event.summary.value]
+
+
+def test_killed_run_resumes_with_the_logs_of_an_uninterrupted_run(tmp_path):
+    """SIGKILL between two checkpoints, then --resume: continuous step counting, one history in every log
+    (issue 15), the killed process's rows after its checkpoint kept aside, a loadable final model."""
     override = tmp_path / "small.yaml"
-    override.write_text(yaml.safe_dump({"checkpoint_every": 200, "eval_every": 10**9, "n_envs": 2,
+    override.write_text(yaml.safe_dump({"checkpoint_every": 400, "eval_every": 200, "eval_directions": 2,
+                                        "n_envs": 2, "net_arch": [32, 32],
                                         "sac": {"buffer_size": 5000, "learning_starts": 100}}))
     out = tmp_path / "run"
     proc = subprocess.Popen(PY + ["--total-steps", "100000", "--config", str(override), "--out", str(out)],
                             stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, env=ENV)
     progress = out / "checkpoints" / "progress.json"
+
+    def logged_past_checkpoint():  # an evaluation and episodes after the last checkpoint
+        if not progress.exists() or not (out / "eval.csv").exists():
+            return False
+        at = json.loads(progress.read_text())["num_timesteps"]
+        return csv_steps(out / "eval.csv")[-1] > at and csv_steps(out / "episodes.csv")[-1] > at
+
     deadline = time.time() + 240
-    while not progress.exists() and time.time() < deadline and proc.poll() is None:
-        time.sleep(0.2)
-    time.sleep(0.5)
+    while not logged_past_checkpoint() and time.time() < deadline and proc.poll() is None:
+        time.sleep(0.02)
     proc.send_signal(signal.SIGKILL)
     proc.wait()
     assert progress.exists(), proc.stderr.read().decode()
     assert not (out / "model.zip").exists()
     at_kill = json.loads(progress.read_text())["num_timesteps"]
-    assert at_kill >= 200
+    killed_episodes = [s for s in csv_steps(out / "episodes.csv") if s > at_kill]
+    killed_evals = [s for s in csv_steps(out / "eval.csv") if s > at_kill]
+    assert at_kill >= 400 and killed_episodes and killed_evals, "the kill did not fall between checkpoints"
 
-    result = run(["--resume", str(out), "--total-steps", str(at_kill + 400)])
+    total = at_kill + 600
+    result = run(["--resume", str(out), "--total-steps", str(total)])
     assert result.returncode == 0, result.stderr
     assert f"resuming {out} at {at_kill}" in result.stdout
     with zipfile.ZipFile(out / "model.zip") as z:
-        data = json.loads(z.read("data"))
-    assert data["num_timesteps"] >= at_kill + 400  # step counting continued, not restarted
-    steps = [int(line.split(",")[0]) for line in (out / "episodes.csv").read_text().splitlines()[1:]]
-    assert steps == sorted(steps) and steps[-1] > at_kill
+        assert json.loads(z.read("data"))["num_timesteps"] == total  # continued, not restarted
+    # one history: every 50-step episode of both envs once, one evaluation per 200 steps (the final
+    # evaluation at `total` is the periodic one), TensorBoard scalars once per tag and step
+    assert csv_steps(out / "episodes.csv") == [s for s in range(100, total + 1, 100) for _ in range(2)]
+    assert csv_steps(out / "eval.csv") == list(range(200, total + 1, 200))
+    events = scalar_events(out / "tb")
+    assert len(events) == len(set(events)) and max(step for _, step in events) > at_kill
+    # the killed process's rows after its checkpoint are kept aside, not deleted
+    aside = out / f"discarded-{at_kill}"
+    assert csv_steps(aside / "episodes.csv") == killed_episodes
+    assert csv_steps(aside / "eval.csv") == killed_evals
+    with tarfile.open(aside / "tb.tar") as tar:
+        assert any("tfevents" in name for name in tar.getnames())
+    from stable_baselines3 import SAC
+
+    assert SAC.load(out / "model.zip").num_timesteps == total
 
 
 def test_unknown_sim_lists_choices():

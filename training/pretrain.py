@@ -29,6 +29,7 @@ from training.runs import (
     RunError,
     latest_checkpoint,
     read_config,
+    rewind_logs,
     save_model,
     write_config,
 )
@@ -162,6 +163,10 @@ def train(run_dir: Path, cfg: dict, resume: bool) -> Path:
     start_steps = 0
     if resume:
         model_path, buffer_path, start_steps = latest_checkpoint(run_dir)
+        discarded = rewind_logs(run_dir, start_steps)
+        if discarded is not None:
+            print(f"logs cut back to the checkpoint at {start_steps} env steps; "
+                  f"what the stopped process logged after it is kept in {discarded}")
     remaining = int(cfg["total_steps"]) - start_steps
     venv, eval_env = make_envs(cfg, seed=int(cfg["seed"]) + start_steps)
     if resume:
@@ -178,7 +183,7 @@ def train(run_dir: Path, cfg: dict, resume: bool) -> Path:
         model.learn(total_timesteps=remaining, reset_num_timesteps=not resume, tb_log_name="sac",
                     callback=[EpisodeLogCallback(run_dir), evaluation, checkpoint], progress_bar=True)
         checkpoint.save()
-    print(f"evaluation at {model.num_timesteps} env steps: {evaluation.run()}")
+    print(f"evaluation at {model.num_timesteps} env steps: {evaluation.evaluate(model)}")
     final = run_dir / "model.zip"
     save_model(model, final)
     venv.close()

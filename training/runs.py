@@ -3,12 +3,15 @@
 A run folder holds
     config.yaml                  everything needed to reproduce the run (resolved preset + overrides)
     model.zip                    the final policy (written atomically at the end)
-    checkpoints/model.zip        latest checkpoint, replay_buffer.pkl beside it, progress.json last
+    checkpoints/<steps>/         latest checkpoint: model.zip and replay_buffer.pkl
+    checkpoints/progress.json    the step count of the latest complete checkpoint (written last)
     episodes.csv                 training episodes: env steps, return, length
-    eval.csv                     deterministic evaluations on fixed escape directions
+    eval.csv                     deterministic evaluations on fixed escape directions, one row per step
     tb/                          TensorBoard logs
+    discarded-<steps>/           what a killed process logged after its last checkpoint (see rewind_logs)
 A kill at any moment leaves the previous checkpoint intact: every file is written to a temporary name
-and renamed into place, and progress.json (written last) names the step count of a complete checkpoint.
+and renamed into place, each checkpoint into a folder of its own, and progress.json names the folder of a
+complete one; older checkpoint folders are removed only after it is written.
 """
 
 from __future__ import annotations
@@ -17,6 +20,8 @@ import csv
 import json
 import math
 import os
+import shutil
+import tarfile
 import time
 from pathlib import Path
 
@@ -63,11 +68,15 @@ def latest_checkpoint(run_dir: Path) -> tuple[Path, Path, int]:
     """(model path, replay-buffer path, env steps) of the last complete checkpoint, or RunError."""
     ckpt = run_dir / CKPT
     progress = ckpt / "progress.json"
-    model, buffer = ckpt / "model.zip", ckpt / "replay_buffer.pkl"
-    if not (progress.is_file() and model.is_file() and buffer.is_file()):
-        raise RunError(f"no complete checkpoint in {ckpt} (need model.zip, replay_buffer.pkl, progress.json);"
-                       " the run was stopped before its first checkpoint: start a new run instead")
-    return model, buffer, int(json.loads(progress.read_text())["num_timesteps"])
+    steps = int(json.loads(progress.read_text())["num_timesteps"]) if progress.is_file() else None
+    # checkpoints/<steps>/ since issue 15; runs written before it keep one checkpoint in checkpoints/
+    folder = ckpt / str(steps) if (ckpt / str(steps)).is_dir() else ckpt
+    model, buffer = folder / "model.zip", folder / "replay_buffer.pkl"
+    if not (steps is not None and model.is_file() and buffer.is_file()):
+        raise RunError(f"no complete checkpoint in {ckpt} (need progress.json and the model.zip and "
+                       "replay_buffer.pkl it names); the run was stopped before its first checkpoint: "
+                       "start a new run instead")
+    return model, buffer, steps
 
 
 def append_csv(path: Path, row: dict) -> None:
@@ -84,6 +93,75 @@ def read_csv(path: Path) -> list[dict]:
         return []
     with open(path, newline="") as f:
         return list(csv.DictReader(f))
+
+
+LOGS = ("episodes.csv", "eval.csv")  # CSV logs, each row stamped with the env steps in "timesteps"
+
+
+def rewind_logs(run_dir: Path, steps: int) -> Path | None:
+    """Cut every log of the run back to env step `steps`, the checkpoint a resumed run continues from.
+
+    A process killed after its last checkpoint has logged episodes, evaluations and TensorBoard events
+    that the resumed run will log again for the same steps; without this cut both histories would sit
+    side by side. Rows and events after `steps` (and a CSV row cut short by the kill) leave the logs;
+    they are kept, not deleted, in `run_dir/discarded-<steps>/`: the CSV rows as CSVs, the TensorBoard
+    event files whole in `tb.tar` (an archive, so that TensorBoard does not load them). Returns that
+    folder, or None when nothing was after `steps`.
+    """
+    aside = _unused(run_dir / f"discarded-{steps}")
+    for name in LOGS:
+        path = run_dir / name
+        if not path.exists():
+            continue
+        header, *rows = path.read_text().splitlines(keepends=True)
+        kept, late = [header], [header]
+        for line in rows:  # a line without its newline was cut short by the kill
+            (kept if line.endswith("\n") and _steps(header, line) <= steps else late).append(line)
+        if len(late) > 1:
+            aside.mkdir(exist_ok=True)
+            atomic_write(aside / name, lambda f, lines=late: f.write("".join(lines).encode()))
+            atomic_write(path, lambda f, lines=kept: f.write("".join(lines).encode()))
+    event_files = sorted(p for p in (run_dir / "tb").rglob("*") if "tfevents" in p.name)
+    cut = [p for p in event_files if _rewind_events(p, steps, aside / "tb.tar", run_dir)]
+    return aside if cut or aside.exists() else None
+
+
+def _steps(header: str, line: str) -> int:
+    """The "timesteps" field of one CSV line."""
+    row = next(csv.DictReader([header, line]))
+    return int(row["timesteps"])
+
+
+def _unused(path: Path) -> Path:
+    """`path`, or `path-2`, `path-3`, ...: the first that does not exist."""
+    k, candidate = 1, path
+    while candidate.exists():
+        k += 1
+        candidate = path.with_name(f"{path.name}-{k}")
+    return candidate
+
+
+def _rewind_events(path: Path, steps: int, archive: Path, run_dir: Path) -> bool:
+    """Drop the events after `steps` from one TensorBoard event file, archiving the original first."""
+    from tensorboard.backend.event_processing.event_file_loader import RawEventFileLoader
+    from tensorboard.compat.proto.event_pb2 import Event
+    from tensorboard.summary.writer.record_writer import RecordWriter
+
+    records = list(RawEventFileLoader(str(path)).Load())
+    kept = [r for r in records if Event.FromString(r).step <= steps]
+    if len(kept) == len(records):
+        return False
+    archive.parent.mkdir(exist_ok=True)
+    with tarfile.open(archive, "a") as tar:
+        tar.add(path, arcname=str(path.relative_to(run_dir)))
+
+    def write(f):
+        writer = RecordWriter(f)
+        for record in kept:
+            writer.write(record)
+
+    atomic_write(path, write)
+    return True
 
 
 class CheckpointCallback(BaseCallback):
@@ -105,11 +183,16 @@ class CheckpointCallback(BaseCallback):
         return True
 
     def save(self) -> None:
-        self._last = self.num_timesteps
-        atomic_write(self.dir / "replay_buffer.pkl", self.model.save_replay_buffer)
-        save_model(self.model, self.dir / "model.zip")
-        progress = {"num_timesteps": int(self.num_timesteps), "saved_at": time.time()}
+        self._last = steps = int(self.num_timesteps)
+        folder = self.dir / str(steps)
+        folder.mkdir(exist_ok=True)
+        atomic_write(folder / "replay_buffer.pkl", self.model.save_replay_buffer)
+        save_model(self.model, folder / "model.zip")
+        progress = {"num_timesteps": steps, "saved_at": time.time()}
         atomic_write(self.dir / "progress.json", lambda f: f.write(json.dumps(progress).encode()))
+        for old in self.dir.iterdir():
+            if old.is_dir() and old != folder:
+                shutil.rmtree(old)
 
 
 class EpisodeLogCallback(BaseCallback):
@@ -167,18 +250,25 @@ class EvalCallback(BaseCallback):
         self._t0 = time.perf_counter() - (float(previous[-1]["wall_s"]) if previous else 0.0)
 
     def _on_training_start(self) -> None:
-        self._last = self.num_timesteps
+        # count from the last evaluation logged, so that a resumed run evaluates at the same steps
+        previous = read_csv(self.path)
+        self._last = int(previous[-1]["timesteps"]) if previous else 0
 
     def _on_step(self) -> bool:
         if self.num_timesteps - self._last >= self.every:
             self._last = self.num_timesteps
-            self.run()
+            for key, value in self.evaluate(self.model).items():
+                self.logger.record(f"eval/{key}", value)
         return True
 
-    def run(self) -> dict:
-        result = evaluate_policy_on_directions(self.model, self.env, self.n_directions)
-        for key, value in result.items():
-            self.logger.record(f"eval/{key}", value)
-        append_csv(self.path, {"timesteps": self.num_timesteps,
+    def evaluate(self, model) -> dict:
+        """The evaluation of `model` at its step count: eval.csv's row for that step when there is one
+        (one row per step: the final evaluation does not repeat a periodic one), else run and append it."""
+        previous = read_csv(self.path)
+        if previous and int(previous[-1]["timesteps"]) == model.num_timesteps:
+            row = previous[-1]
+            return {key: float(value) for key, value in row.items() if key not in ("timesteps", "wall_s")}
+        result = evaluate_policy_on_directions(model, self.env, self.n_directions)
+        append_csv(self.path, {"timesteps": model.num_timesteps,
                                "wall_s": round(time.perf_counter() - self._t0, 1), **result})
         return result

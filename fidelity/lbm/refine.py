@@ -37,6 +37,7 @@ that the fine grid's nx = 2 (hi - lo) + 2 is a multiple of 8 (the lane layout); 
 beyond the interface and is unused. A patch keeps 2 parent cells from the parent's faces.
 """
 
+import itertools
 import time
 from dataclasses import dataclass, field
 
@@ -174,7 +175,7 @@ class RefinedLBM:
             parent, child = self.levels[k - 1].solver, self.levels[k]
             for slot in (0, 1):
                 parent.read_state(child.boxes["parent_ring"], slot)
-            self._prolong(k, child.new, child.new, 0.0, child.boxes["ring"])
+            self._impose_ring(k, child.new, child.new, 0.0)
             self.restrict_all(k)
 
     def prolong_all(self, k: int) -> None:
@@ -208,27 +209,29 @@ class RefinedLBM:
             raise LBMDivergenceError(f"refinement level {k} (cells 1/{2**k} of level 0's): {err}") from err
         self.timing[f"level{k}"] += time.perf_counter() - t0
         if has_child:
-            ring = child.boxes["ring"]
             self._advance(k + 1, hook)
             t0 = time.perf_counter()
-            self._prolong(k + 1, old, child.new, 0.5, ring)
+            self._impose_ring(k + 1, old, child.new, 0.5)
             self._restrict(k + 1, "shell")
             self.timing["interface"] += time.perf_counter() - t0
             self._advance(k + 1, hook)
             t0 = time.perf_counter()
-            self._prolong(k + 1, old, child.new, 1.0, ring)
+            self._impose_ring(k + 1, old, child.new, 1.0)
             self.timing["interface"] += time.perf_counter() - t0
 
     # ----------------------------------------------------------------------------------- transfers
     def _boxes(self, child: Level) -> dict:
         """The patch corner `lo` (int32) and the hollow boxes of a child's transfers: `ring` (its interface
-        nodes 0 and 2 span along each axis, its own coordinates), `parent_ring` (the parent cells the
+        nodes 0 and 2 span along each axis, its own coordinates), `ring_x` (those of them on the x planes
+        only, off the y and z faces), `parent_ring` (the parent cells the
         ring's interpolation reads: two layers on each side of the interface), `parent_patch` (all parent
         cells the patch's interpolation may read), `shell` (the parent nodes one cell inside the interface,
         restricted every step) and `covered` (every parent node strictly inside it); `shell_child` and
         `covered_child` walk the coinciding child nodes."""
         lo, hi, outer = np.asarray(child.lo), np.asarray(child.hi), 2 * child.span + 1
-        boxes = {"ring": st.hollow_box((0,) * self.dim, outer, (1,) * self.dim, outer - 1),
+        inner = np.ones(self.dim, np.int64)
+        boxes = {"ring": st.hollow_box((0,) * self.dim, outer, inner, outer - 1),
+                 "ring_x": st.hollow_box((0, *inner[1:]), (outer[0], *(outer[1:] - 1)), inner, outer - 1),
                  "parent_ring": st.hollow_box(lo - 1, hi + 2, lo + 1, hi),
                  "parent_patch": st.hollow_box(lo - 1, hi + 2),
                  "shell": st.hollow_box(lo + 1, hi, lo + 2, hi - 1),
@@ -242,10 +245,22 @@ class RefinedLBM:
     def _prolong(self, k: int, s0: int, s1: int, alpha: float, box: np.ndarray) -> None:
         """Impose on the nodes `box` of level k the parent's state, (1 - alpha) slot s0 + alpha slot s1,
         interpolated and rescaled."""
+        self._interpolate(k, s0, s1, alpha, box)
+        self.levels[k].solver.write_state(box, TRANSFER)
+
+    def _impose_ring(self, k: int, s0: int, s1: int, alpha: float) -> None:
+        """`_prolong` on level k's ring: its y and z faces written row by row in lane mode, its two x
+        planes node by node."""
+        child = self.levels[k]
+        self._interpolate(k, s0, s1, alpha, child.boxes["ring"])
+        child.solver.write_state_faces(2 * int(child.span[0]) + 1, TRANSFER)
+        child.solver.write_state(child.boxes["ring_x"], TRANSFER)
+
+    def _interpolate(self, k: int, s0: int, s1: int, alpha: float, box: np.ndarray) -> None:
+        """Level k's state[TRANSFER] on the nodes `box`: the parent's, interpolated and rescaled."""
         parent, child = self.levels[k - 1].solver, self.levels[k]
         self._transfer.prolong(parent.state, child.solver.state, box, child.boxes["lo"],
                                s0, s1, alpha, parent.tau, child.solver.tau, self._les)
-        child.solver.write_state(box, TRANSFER)
 
     def _restrict(self, k: int, region: str) -> None:
         """Impose on the parent nodes of level k's box `region` ("shell", "covered") the state of the
@@ -356,24 +371,23 @@ class _Transfer:
             x, y, z0, z1, z2, n = st.hollow_line(bv, self.dim, t)
             for s in range(n):
                 m = st.hollow_cell(bv, self.dim, x, y, z0, z1, z2, s)
-                # per axis: a coinciding node (m even) reads 1 parent node, a midpoint the 4 around it
-                odd = ti.Vector([m[a] % 2 for a in ti.static(range(self.dim))])
-                taps = 1
-                for a in ti.static(range(self.dim)):
-                    taps *= 1 + 3 * odd[a]
+                # per axis: a coinciding node (m even) reads its parent node (tap 1), a midpoint the 4
+                # around it (taps 0..3 at offsets -1..2); the taps are unrolled, no run-time division
+                odd = [m[a] % 2 == 1 for a in ti.static(range(self.dim))]
+                base = [lo[a] + m[a] // 2 - 1 for a in ti.static(range(self.dim))]
                 acc = ti.Vector.zero(ti.f32, self.n)
-                for tap in range(taps):
-                    rest, w = tap, 1.0
-                    node = ti.Vector([0] * (self.dim + 1))
-                    node[0] = s0
+                for taps in ti.static(list(itertools.product(range(4), repeat=self.dim))):
+                    used, w = True, 1.0
                     for a in ti.static(range(self.dim)):
-                        j = rest % (1 + 3 * odd[a])
-                        rest //= 1 + 3 * odd[a]
-                        node[a + 1] = lo[a] + m[a] // 2 + j - odd[a]
-                        w *= ti.select(odd[a] == 1, ti.select(j == 1 or j == 2, CUBIC[1], CUBIC[0]), 1.0)
-                    now = coarse[node]
-                    node[0] = s1
-                    acc += w * ((1.0 - alpha) * now + alpha * coarse[node])
+                        if ti.static(taps[a] == 1):
+                            w *= ti.select(odd[a], CUBIC[1], 1.0)
+                        else:
+                            used = used and odd[a]
+                            w *= CUBIC[taps[a]]
+                    if used:
+                        node = [base[a] + taps[a] for a in ti.static(range(self.dim))]
+                        now = coarse[ti.Vector([s0] + node)]
+                        acc += w * ((1.0 - alpha) * now + alpha * coarse[ti.Vector([s1] + node)])
                 fine[ti.Vector([TRANSFER] + m)] = self._rescale(acc, tau0_c, tau0_f, les_coef, 0.5)
 
     @ti.kernel

@@ -196,6 +196,12 @@ class LBMSolver:
         pre-collision states state[slot, pos] (regularized reconstruction, no force)."""
         self._stepper.write_state(self._f, self.state, self._ip, self._fp, box, self._p, self._phase, slot)
 
+    def write_state_faces(self, x_end: int, slot: int) -> None:
+        """write_state on every cell of the y and z faces with x < x_end, row by row in lane mode (L cells
+        at once: a refined level's interface ring is these faces and two x planes)."""
+        self._stepper.write_state_faces(self._f, self.state, self._ip, self._fp, self._p, self._phase, slot,
+                                        x_end)
+
     def initialize(self, rho: np.ndarray | float = 1.0, vel: np.ndarray | None = None) -> None:
         """Set every cell to the equilibrium of density rho (scalar or array of `shape`) and velocity vel
         (array shape + (dim,), default 0); `steps` keeps counting."""

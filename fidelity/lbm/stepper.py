@@ -772,17 +772,57 @@ class Stepper:
             for s in range(n):
                 pos = hollow_cell(bv, self.dim, x, y, z0, z1, z2, s)
                 m = src[ti.Vector([slot] + pos)]
-                drho = m[0]
-                u = [m[1 + a] for a in ti.static(range(self.dim))]
-                pi = [m[1 + self.dim + k] for k in ti.static(range(m.n - 1 - self.dim))]
-                geq = equilibrium(self.lattice, drho, u)
-                g = [geq[i] + ti.static(4.5 * float(self.lattice.w[i])) * hermite2(self.lattice, i, pi)
-                     for i in ti.static(range(self.lattice.q))]
-                j = [u[a] + drho * u[a] for a in ti.static(range(self.dim))]
-                out = self._relax(iv, fv, g, drho, j, [], pos)
+                out = self._rebuilt(iv, fv, [m[k] for k in ti.static(range(m.n))], pos)
                 for k in ti.static(range(self.lattice.q)):
                     self._write(f, iv, p, ti.static(self._slot(ph, k)), self._post_loc(iv, ph, k, False, pos),
                                 out[k])
+
+    @ti.kernel
+    def write_state_faces(self, f: ti.template(), src: ti.template(), ip: ti.types.ndarray(),
+                          fp: ti.types.ndarray(), p: ti.i32, ph: ti.template(), slot: ti.i32, x_end: ti.i32):
+        """write_state on every cell of the grid's y and z faces with x < x_end (the others keep their
+        populations), row by row in lane mode: the L cells of a row of block b at once, as the sweep's
+        boundary loop walks them (_shell_row)."""
+        for t in range(ip[I_NB] * self._shell_rows(ip)):
+            iv, fv = self._local(ip, N_IPARAMS, ti.i32), self._local(fp, N_FPARAMS, ti.f32)
+            shell = self._shell_rows(iv)
+            b = t // shell
+            y, z = self._shell_row(iv, t % shell)
+            r = [y, z] if ti.static(self.dim == 3) else [y]
+            xs = self._lane_x(iv, b)
+            cells = [src[ti.Vector([slot, xs[lane]] + r)] for lane in ti.static(self.lane_ids)]
+            m = [ti.Vector([cells[lane][k] for lane in ti.static(self.lane_ids)])
+                 for k in ti.static(range(cells[0].n))]
+            out = self._rebuilt(iv, fv, m, [xs] + r)
+            keep = xs >= x_end
+            masked = keep.any()  # only rows of the last blocks hold cells to keep
+            for k in ti.static(range(self.lattice.q)):
+                cx = ti.static(self._post_cx(ph, k))
+                loc = self._post_loc(iv, ph, k, True, [b] + r)
+                dest, wraps = self._block(iv, b, -cx)
+                v, kept = out[k], keep
+                if ti.static(cx != 0):  # the inverse of _read's lane rotation at the wrap
+                    v = ti.select(wraps, self._rotate(v, cx), v)
+                    kept = ti.select(wraps, self._rotate(keep, cx), keep)
+                idx = self._fidx(iv, dest, [loc[a] for a in ti.static(range(1, self.dim))])
+                slot_k = ti.static(self._slot(ph, k))
+                if masked:
+                    v = ti.select(kept, f[p, slot_k, idx], v)
+                f[p, slot_k, idx] = v
+
+    @ti.func
+    def _rebuilt(self, ip: ti.template(), fp: ti.template(), m, nat):
+        """Post-collision populations (no force) of the cell(s) at natural coordinates nat whose
+        pre-collision state is m = [drho, u, Pi] (entries scalars or lane vectors): the regularized
+        populations g = g_eq + 4.5 w H:Pi, collided."""
+        drho = m[0]
+        u = [m[1 + a] for a in ti.static(range(self.dim))]
+        pi = [m[1 + self.dim + k] for k in ti.static(range(len(m) - 1 - self.dim))]
+        geq = equilibrium(self.lattice, drho, u)
+        g = [geq[i] + ti.static(4.5 * float(self.lattice.w[i])) * hermite2(self.lattice, i, pi)
+             for i in ti.static(range(self.lattice.q))]
+        j = [u[a] + drho * u[a] for a in ti.static(range(self.dim))]
+        return self._relax(ip, fp, g, drho, j, [], nat)
 
     @ti.kernel
     def shift(self, f: ti.template(), ip: ti.types.ndarray(), p: ti.i32, ph: ti.template(),

@@ -49,6 +49,22 @@ def test_state_read_and_write_make_one_step(shape):
         transferred.read_state(box, 1)
         transferred.write_state(box, 1)
         np.testing.assert_allclose(transferred.populations(), stepped.populations(), atol=3e-7)
+        # the y and z faces in lane mode (a refined level's ring) = node by node; the last x layer is kept
+        # (its state is NaN here: any write there would show)
+        before = transferred.populations()
+        transferred.read_state(box, 1)
+        state = transferred.state.to_numpy()
+        state[1, shape[0] - 1] = np.nan
+        transferred.state.from_numpy(state)
+        transferred.write_state_faces(shape[0] - 1, 1)
+        lanes = transferred.populations()
+        transferred.set_populations(before)
+        faces = st.hollow_box((0,) * dim, (shape[0] - 1,) + shape[1:], (0,) + (1,) * (dim - 1),
+                              (shape[0] - 1,) + tuple(n - 1 for n in shape[1:]))
+        transferred.write_state(faces, 1)
+        np.testing.assert_allclose(lanes, transferred.populations(), atol=1e-7)
+        assert np.abs(lanes - before).max() > 1e-6
+        transferred.set_populations(before)
         transferred.step()  # both advance to the other phase
         stepped.step()
         before = transferred.populations()

@@ -178,7 +178,8 @@ class LBMSolver:
         box = self._box((lo, hi))
         if all(h > low for low, h in zip(*box, strict=True)):
             self._set_box(st.I_LO, st.I_HI, box)
-            self._stepper.box_moments(self._f, self._wall, self.rho, self.vel, self._ip, self._p, self._phase)
+            self._stepper.box_moments(self._f, self._wall, self.rho, self.vel, self._ip, self._p, self._phase,
+                                      self._off_faces(*box))
 
     @property
     def state(self):
@@ -189,7 +190,11 @@ class LBMSolver:
     def read_state(self, box: np.ndarray, slot: int) -> None:
         """state[slot, pos] = (drho, u, Pi) of the populations the next step collides, without force, at
         the cells pos of the hollow box `box` (stepper.hollow_box)."""
-        self._stepper.read_state(self._f, self._wall, self.state, self._ip, box, self._p, self._phase, slot)
+        d = self.dim
+        lo = box[st.B_OFF: st.B_OFF + d] + box[st.B_STRIDE] * box[st.B_LO: st.B_LO + d]
+        hi = box[st.B_OFF: st.B_OFF + d] + box[st.B_STRIDE] * (box[st.B_HI: st.B_HI + d] - 1) + 1
+        self._stepper.read_state(self._f, self._wall, self.state, self._ip, box, self._p, self._phase, slot,
+                                 self._off_faces(lo, hi))
 
     def write_state(self, box: np.ndarray, slot: int) -> None:
         """Overwrite the stored populations of the cells of the hollow box `box` with the collision of the
@@ -327,6 +332,11 @@ class LBMSolver:
                                  "viscosity or resolution, or use collision='regularized' with smagorinsky")
 
     # ----------------------------------------------------------------------------------- internals
+    def _off_faces(self, lo, hi) -> bool:
+        """Whether the cells [lo, hi) keep a cell from every face: their streaming needs no boundary rule
+        (the kernels then skip the face tests)."""
+        return all(1 <= low and h <= n - 1 for low, h, n in zip(lo, hi, self.shape, strict=True))
+
     def _box(self, box) -> tuple[tuple[int, ...], tuple[int, ...]]:
         """Box (lo, hi) clipped to the grid, as int tuples; None: the whole grid."""
         if box is None:

@@ -341,7 +341,8 @@ class Stepper:
               i: ti.template(), vec: ti.template(), pos, interior: ti.template()):
         """Pre-collision population i of the cell(s) at pos, streamed with the boundary rules, from array p
         in phase ph. vec: lane mode (pos[0] is the block; x faces are handled by the caller) or point mode
-        (natural). interior: the row touches no y/z face (lane mode): plain streaming, no face tests."""
+        (natural). interior: the row touches no y/z face (lane mode; point mode: the cell touches no face):
+        plain streaming, no face tests."""
         cands = ti.static([] if interior else self.cands[i, vec])
         res = self._zero(vec)
         if ti.static(len(cands) == 0):
@@ -699,15 +700,17 @@ class Stepper:
 
     @ti.kernel
     def box_moments(self, f: ti.template(), wall: ti.template(), rho_out: ti.template(),
-                    vel_out: ti.template(), ip: ti.types.ndarray(), p: ti.i32, ph: ti.template()):
+                    vel_out: ti.template(), ip: ti.types.ndarray(), p: ti.i32, ph: ti.template(),
+                    off_faces: ti.template()):
         """rho and u = sum c f / rho (without force) of the populations the next step collides, in the box
-        [lo, hi) of ip, written to the natural fields rho_out/vel_out (only the box's cells)."""
+        [lo, hi) of ip, written to the natural fields rho_out/vel_out (only the box's cells); off_faces:
+        the box keeps a cell from every face (no face tests)."""
         for t in range(box_lines(ip, I_LO, I_HI)):
             iv = self._local(ip, N_IPARAMS, ti.i32)
             x, y, z0, z1 = box_line(iv, I_LO, I_HI, self.dim, t)
             for z in range(z0, z1):
                 pos = [x] + self._rest(y, z)
-                g = [self._pull(f, wall, iv, p, ph, i, False, pos, False)[0]
+                g = [self._pull(f, wall, iv, p, ph, i, False, pos, off_faces)[0]
                      for i in ti.static(range(self.lattice.q))]
                 drho, j = moments(self.lattice, g)
                 u = velocity(j, drho)
@@ -742,16 +745,17 @@ class Stepper:
 
     @ti.kernel
     def read_state(self, f: ti.template(), wall: ti.template(), out: ti.template(), ip: ti.types.ndarray(),
-                   box: ti.types.ndarray(), p: ti.i32, ph: ti.template(), slot: ti.i32):
+                   box: ti.types.ndarray(), p: ti.i32, ph: ti.template(), slot: ti.i32,
+                   off_faces: ti.template()):
         """out[slot, pos] = (drho, u, Pi) of the populations the next step collides (streamed with the
         boundary rules, without force: u = sum c f / rho, Pi = collision.stress) at the cells pos of the
-        hollow box `box` (B_LO)."""
+        hollow box `box` (B_LO); off_faces as box_moments."""
         for t in range(box_lines(box, B_LO, B_HI)):
             iv, bv = self._local(ip, N_IPARAMS, ti.i32), self._local(box, N_BPARAMS, ti.i32)
             x, y, z0, z1, z2, n = hollow_line(bv, self.dim, t)
             for s in range(n):
                 pos = hollow_cell(bv, self.dim, x, y, z0, z1, z2, s)
-                g = [self._pull(f, wall, iv, p, ph, i, False, pos, False)[0]
+                g = [self._pull(f, wall, iv, p, ph, i, False, pos, off_faces)[0]
                      for i in ti.static(range(self.lattice.q))]
                 drho, j = moments(self.lattice, g)
                 u = velocity(j, drho)

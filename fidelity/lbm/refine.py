@@ -334,6 +334,9 @@ class _Transfer:
     def __init__(self, lattice, les: bool):
         self.lattice, self.dim, self.les = lattice, lattice.dim, les
         self.n = n_moments(lattice.dim)
+        # prolong's interpolation taps (one index 0..3 per axis), by the first axis's index
+        self.taps = [[(t0, *rest) for rest in itertools.product(range(4), repeat=self.dim - 1)]
+                     for t0 in range(4)]
 
     @classmethod
     def get(cls, lattice, les: bool) -> "_Transfer":
@@ -376,18 +379,19 @@ class _Transfer:
                 odd = [m[a] % 2 == 1 for a in ti.static(range(self.dim))]
                 base = [lo[a] + m[a] // 2 - 1 for a in ti.static(range(self.dim))]
                 acc = ti.Vector.zero(ti.f32, self.n)
-                for taps in ti.static(list(itertools.product(range(4), repeat=self.dim))):
-                    used, w = True, 1.0
-                    for a in ti.static(range(self.dim)):
-                        if ti.static(taps[a] == 1):
-                            w *= ti.select(odd[a], CUBIC[1], 1.0)
-                        else:
-                            used = used and odd[a]
-                            w *= CUBIC[taps[a]]
-                    if used:
-                        node = [base[a] + taps[a] for a in ti.static(range(self.dim))]
-                        now = coarse[ti.Vector([s0] + node)]
-                        acc += w * ((1.0 - alpha) * now + alpha * coarse[ti.Vector([s1] + node)])
+                for t0 in ti.static(range(4)):  # nested: each unrolled loop stays short
+                    for taps in ti.static(self.taps[t0]):
+                        used, w = True, 1.0
+                        for a in ti.static(range(self.dim)):
+                            if ti.static(taps[a] == 1):
+                                w *= ti.select(odd[a], CUBIC[1], 1.0)
+                            else:
+                                used = used and odd[a]
+                                w *= CUBIC[taps[a]]
+                        if used:
+                            node = [base[a] + taps[a] for a in ti.static(range(self.dim))]
+                            now, then = coarse[ti.Vector([s0] + node)], coarse[ti.Vector([s1] + node)]
+                            acc += w * ((1.0 - alpha) * now + alpha * then)
                 fine[ti.Vector([TRANSFER] + m)] = self._rescale(acc, tau0_c, tau0_f, les_coef, 0.5)
 
     @ti.kernel

@@ -2,8 +2,9 @@
 
 `Controller.predict(obs, state=None, episode_start=None, deterministic=True) -> (action, state)` has the
 signature of Stable-Baselines3's `predict`; `reset()` starts a new episode for stateful controllers.
-`load_controller("baseline" | "baseline:PARAMS.yaml" | "PATH.zip", env)` builds either kind and checks it
-against the env's spaces.
+`load_sac(PATH.zip, env)` loads a trained policy and checks it against the env's spaces; the baseline is in
+`models.baseline`, and `models.load.load_controller` builds either kind from a command-line spec (this
+module imports neither, so the dependencies run one way: controller <- baseline <- load).
 """
 
 from __future__ import annotations
@@ -93,21 +94,3 @@ def load_sac(path: str | Path, env: gym.Env) -> SACController:
         raise ControllerError(f"cannot load {path} as a Stable-Baselines3 SAC model: {exc}") from exc
     check_spaces(str(path), model.observation_space, model.action_space, env)
     return SACController(model, name=path.parent.name + "/" + path.stem if path.parent.name else path.stem)
-
-
-def load_controller(spec: str, env: gym.Env) -> Controller:
-    """`"baseline"` -> the C-start baseline with models/baseline.yaml; `"baseline:PARAMS.yaml"` -> with
-    another calibration file (named after it); anything else -> the path of a SAC model.zip."""
-    if spec == "baseline" or spec.startswith("baseline:"):
-        from models.baseline import BaselineController, BaselineParams
-
-        if spec == "baseline":
-            return BaselineController.for_env(env)
-        path = Path(spec.removeprefix("baseline:"))
-        if not path.is_file():
-            raise ControllerError(f"baseline parameter file {path} does not exist; give a YAML written by "
-                                  "python -m models.calibrate_baseline")
-        controller = BaselineController.for_env(env, BaselineParams.from_yaml(path))
-        controller.name = f"baseline:{path.stem}"
-        return controller
-    return load_sac(spec, env)

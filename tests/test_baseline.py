@@ -9,7 +9,8 @@ import yaml
 
 import training  # noqa: F401 - registers the env
 from models.baseline import PARAMS_YAML, BaselineController, BaselineParams
-from models.controller import ControllerError, load_controller
+from models.controller import ControllerError
+from models.load import load_controller
 from transfer.protocol import TrialSpec, parse_directions
 from transfer.results import run_protocol, summary
 from transfer.rollout import run_episode

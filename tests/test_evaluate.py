@@ -8,7 +8,8 @@ import numpy as np
 import pytest
 
 import training  # noqa: F401 - registers the env
-from models.controller import ControllerError, load_controller
+from models.controller import ControllerError
+from models.load import load_controller
 from transfer.evaluate import fig4_direction, main, parse_args
 from transfer.metrics import METRIC_KEYS
 from transfer.protocol import ProtocolError, parse_directions, trial_specs

@@ -23,7 +23,8 @@ import sys
 from pathlib import Path
 
 from fidelity.body import BODY_LENGTH
-from models.controller import ControllerError, load_controller
+from models.controller import ControllerError
+from models.load import load_controller
 from transfer.cli import UsageError, add_env_args, check_out_dir, env_options, fail, make_env
 from transfer.metrics import STEADY_WINDOW_S
 from transfer.protocol import HEADING_JITTER_DEG, PAPER_DIRECTIONS, ProtocolError, parse_directions

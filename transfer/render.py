@@ -20,7 +20,8 @@ import imageio.v2 as imageio
 import numpy as np
 
 from fidelity.body import Overlay
-from models.controller import ControllerError, load_controller
+from models.controller import ControllerError
+from models.load import load_controller
 from transfer.cli import UsageError, add_env_args, check_out_file, env_options, fail, make_env
 from transfer.protocol import trial_specs
 from transfer.rollout import run_episode

@@ -52,6 +52,7 @@ def init(arch: str = "cpu", threads: int | None = None, seed: int = 0, debug: bo
     if threads is not None:
         kwargs["cpu_max_num_threads"] = int(threads)
     started = _thread_ids()
+    _memoize_frontend_sources()
     ti.init(**kwargs)
     backend = ti.lang.impl.current_cfg().arch.name
     if backend in ("x64", "arm64") and _should_pin(pin_threads, threads):
@@ -61,6 +62,44 @@ def init(arch: str = "cpu", threads: int | None = None, seed: int = 0, debug: bo
                            "use arch='auto' to fall back to the CPU")
     _state.update(requested=arch, backend=backend)
     return backend
+
+
+def _memoize_frontend_sources() -> None:
+    """Read each kernel function's source, and format each of its source positions, once per process.
+
+    Taichi's frontend (1.7) re-reads a `ti.func`'s source (inspect: tokenize) at every call it inlines,
+    and attaches to every AST node it builds a source excerpt with a caret line (textwrap), building a
+    node again for every iteration of a `ti.static` loop: the unrolled LBM kernels inline ~2,900 calls
+    and visit the same few thousand nodes ~300,000 times. On a tiny D3Q19 env's first step the frontend
+    took 60 s, 32 s of it formatting positions and 9 s reading sources (cProfile), on every new solver
+    (the offline cache skips only the backend compilation that follows). Both depend only on the
+    function and the node's position in it, so they are cached: identical sources and messages.
+    """
+    import functools
+
+    from taichi.lang import kernel_impl
+    from taichi.lang.ast import ast_transformer_utils as utils
+
+    context = utils.ASTTransformerContext
+    if getattr(context.get_pos_info, "memoized", False):
+        return
+    format_position = context.get_pos_info
+    positions: dict[tuple, str] = {}
+
+    def get_pos_info(ctx, node):
+        body = getattr(node, "body", None)
+        key = (ctx.file, ctx.func.func.__qualname__, ctx.lineno_offset, ctx.indent, type(node).__name__,
+               node.lineno, node.end_lineno, node.col_offset, node.end_col_offset,
+               body[0].lineno if isinstance(body, list) and body else None)
+        if key not in positions:
+            positions[key] = format_position(ctx, node)
+        return positions[key]
+
+    get_pos_info.memoized = True
+    context.get_pos_info = get_pos_info
+    # kernel_impl copies the source lines it gets into a new list, so sharing the cached one is safe
+    kernel_impl.getsourcelines = functools.lru_cache(maxsize=None)(kernel_impl.getsourcelines)
+    kernel_impl.getsourcefile = functools.lru_cache(maxsize=None)(kernel_impl.getsourcefile)
 
 
 def requested_arch() -> str:

@@ -57,12 +57,10 @@ def _describe(space: gym.Space) -> str:
     return repr(space)
 
 
-def check_spaces(path: str, model_obs: gym.Space, model_act: gym.Space, env: gym.Env) -> None:
+def check_spaces(path: str, model_obs: gym.Space, model_act: gym.Space, env_obs: gym.Space,
+                 env_act: gym.Space) -> None:
     """Refuse a policy whose observation or action space differs from the env's (shape, dtype, bounds)."""
-    for what, mine, theirs in (
-        ("observation", model_obs, env.observation_space),
-        ("action", model_act, env.action_space),
-    ):
+    for what, mine, theirs in (("observation", model_obs, env_obs), ("action", model_act, env_act)):
         same = (
             isinstance(mine, gym.spaces.Box)
             and isinstance(theirs, gym.spaces.Box)
@@ -92,5 +90,6 @@ def load_sac(path: str | Path, env: gym.Env) -> SACController:
         model = SAC.load(path, device="cpu")
     except Exception as exc:  # a zip that is not an SB3 SAC archive
         raise ControllerError(f"cannot load {path} as a Stable-Baselines3 SAC model: {exc}") from exc
-    check_spaces(str(path), model.observation_space, model.action_space, env)
+    check_spaces(str(path), model.observation_space, model.action_space, env.observation_space,
+                 env.action_space)
     return SACController(model, name=path.parent.name + "/" + path.stem if path.parent.name else path.stem)

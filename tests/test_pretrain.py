@@ -84,10 +84,10 @@ def test_killed_run_resumes_with_the_logs_of_an_uninterrupted_run(tmp_path):
     assert f"resuming {out} at {at_kill}" in result.stdout
     with zipfile.ZipFile(out / "model.zip") as z:
         assert json.loads(z.read("data"))["num_timesteps"] == total  # continued, not restarted
-    # one history: every 50-step episode of both envs once, one evaluation per 200 steps (the final
-    # evaluation at `total` is the periodic one), TensorBoard scalars once per tag and step
+    # one history: every 50-step episode of both envs once, one evaluation at step 0 and one per 200 steps
+    # (the final evaluation at `total` is the periodic one), TensorBoard scalars once per tag and step
     assert csv_steps(out / "episodes.csv") == [s for s in range(100, total + 1, 100) for _ in range(2)]
-    assert csv_steps(out / "eval.csv") == list(range(200, total + 1, 200))
+    assert csv_steps(out / "eval.csv") == list(range(0, total + 1, 200))
     events = scalar_events(out / "tb")
     assert len(events) == len(set(events)) and max(step for _, step in events) > at_kill
     # the killed process's rows after its checkpoint are kept aside, not deleted

@@ -28,6 +28,16 @@ OBS_HIGH = -OBS_LOW
 OBS_HIGH[15:] = 1.0
 
 
+def observation_space() -> gym.spaces.Box:
+    """The 17-D state of the paper (training.task), the same for every fidelity."""
+    return gym.spaces.Box(OBS_LOW, OBS_HIGH, dtype=np.float32)
+
+
+def action_space() -> gym.spaces.Box:
+    """Joint targets as fractions of the joint range, head to tail."""
+    return gym.spaces.Box(-1.0, 1.0, shape=(ACTION_SIZE,), dtype=np.float32)
+
+
 class FishFastStartEnv(gym.Env):
     """Fast-start task; `sim` names the fidelity, remaining keyword arguments configure it."""
 
@@ -46,8 +56,8 @@ class FishFastStartEnv(gym.Env):
         self.camera = camera
         self._fixed = {"heading": heading, "escape_direction": escape_direction}
         self.metadata = {**self.metadata, "render_fps": round(1.0 / self.physics.control_dt)}
-        self.observation_space = gym.spaces.Box(OBS_LOW, OBS_HIGH, dtype=np.float32)
-        self.action_space = gym.spaces.Box(-1.0, 1.0, shape=(ACTION_SIZE,), dtype=np.float32)
+        self.observation_space = observation_space()
+        self.action_space = action_space()
         self.state: FishState | None = None
 
     def reset(self, *, seed: int | None = None, options: dict | None = None):

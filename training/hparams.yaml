@@ -1,4 +1,4 @@
-# SAC presets for `python -m training.pretrain` (and the defaults of `transfer.finetune`).
+# SAC presets for `python -m training.pretrain` and `transfer.finetune`.
 # Any key can be overridden with --config FILE (same structure) or the CLI flags.
 #
 # paper: Table I of the paper, one env, one gradient step per env step (~2.5-3 h for 1e6 steps on 2 cores).
@@ -43,3 +43,27 @@ fast:
   eval_every: 10000
   eval_directions: 12
   checkpoint_every: 50000
+
+# lbm:  learning in the high fidelity (from scratch with training.pretrain --sim lbm, and the defaults of
+#       transfer.finetune): LBM samples cost seconds per episode, so one gradient step per env step, a
+#       smaller buffer (no checkpoint of a 1e6 buffer every few minutes), frequent checkpoints and a cheaper
+#       evaluation (8 directions).
+lbm:
+  total_steps: 20000
+  n_envs: 1
+  net_arch: [256, 256]
+  torch_threads: 2
+  sac:
+    gamma: 0.99
+    buffer_size: 100000
+    batch_size: 256
+    learning_rate: 0.0003
+    tau: 0.005
+    train_freq: 1
+    gradient_steps: 1
+    target_entropy: -3.0
+    ent_coef: auto
+    learning_starts: 1000
+  eval_every: 2000
+  eval_directions: 8
+  checkpoint_every: 1000

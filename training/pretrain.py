@@ -3,10 +3,13 @@
     python -m training.pretrain --sim mujoco                       # fast preset, 1e6 env steps
     python -m training.pretrain --preset paper --total-steps 200000 --seed 1
     python -m training.pretrain --resume runs/pretrain/<run>       # continue a killed run
+    python -m training.pretrain --sim lbm --preset lbm --resolution refined --n-envs 2   # LBM from scratch
 
 Presets and every SAC setting live in training/hparams.yaml; `--config FILE` overrides any of its keys
 (same structure), the flags below override those. The run folder layout is described in
-`training.runs`; `tensorboard --logdir runs/` shows the curves while it trains.
+`training.runs`; `tensorboard --logdir runs/` shows the curves while it trains. Fidelity options
+(`fidelity.cli`): --fluid-model/--fluid-config/--randomize for MuJoCo, --resolution/--lattice/--lbm KEY=VALUE
+for the LBM. LBM envs run in parallel processes (`SubprocVecEnv`), one Taichi runtime each.
 """
 
 from __future__ import annotations
@@ -21,17 +24,18 @@ from pathlib import Path
 
 import yaml
 
-from fidelity import SIMS
+from fidelity.cli import add_fidelity_args, fidelity_options
 from training.runs import (
     CheckpointCallback,
     EpisodeLogCallback,
     EvalCallback,
     RunError,
+    evaluate_policy_on_directions,
     latest_checkpoint,
-    read_config,
+    resume_config,
     rewind_logs,
     save_model,
-    write_config,
+    start_run,
 )
 
 HPARAMS = Path(__file__).with_name("hparams.yaml")
@@ -59,6 +63,7 @@ class Args:
     """Command-line arguments of `training.pretrain` (see --help)."""
 
     sim: str
+    fidelity: dict
     preset: str
     total_steps: int | None
     seed: int
@@ -66,7 +71,6 @@ class Args:
     n_envs: int | None
     config: Path | None
     resume: Path | None
-    fluid_model: str | None
     device: str
 
 
@@ -74,7 +78,7 @@ def parse_args(argv: list[str] | None, prog: str = "python -m training.pretrain"
     presets = sorted(load_presets())
     p = argparse.ArgumentParser(prog=prog, description=__doc__,
                                 formatter_class=argparse.RawDescriptionHelpFormatter)
-    p.add_argument("--sim", choices=SIMS, default="mujoco", help="fidelity to train in (default mujoco)")
+    add_fidelity_args(p)
     p.add_argument("--preset", choices=presets, default="fast", help="hyperparameter preset (default fast)")
     p.add_argument("--total-steps", type=int, help="env steps in total (default: the preset's, 1e6)")
     p.add_argument("--seed", type=int, default=0, help="random seed (default 0)")
@@ -83,16 +87,18 @@ def parse_args(argv: list[str] | None, prog: str = "python -m training.pretrain"
     p.add_argument("--n-envs", type=int, help="parallel envs (default: the preset's)")
     p.add_argument("--config", type=Path, help="YAML file overriding preset keys")
     p.add_argument("--resume", type=Path, metavar="RUN_DIR", help="continue a run from its last checkpoint")
-    p.add_argument("--fluid-model", choices=("inertia", "ellipsoid"), help="MuJoCo fluid model (mujoco sim)")
     p.add_argument("--device", default="cpu", help="torch device (default cpu)")
     ns = p.parse_args(argv)
     if ns.total_steps is not None and ns.total_steps <= 0:
         p.error("--total-steps must be positive")
     if ns.n_envs is not None and ns.n_envs <= 0:
         p.error("--n-envs must be positive")
-    if ns.resume is not None and (ns.out is not None or ns.config is not None):
-        p.error("--resume continues a run with its own config.yaml; do not combine it with --out/--config")
-    return Args(**vars(ns))
+    fidelity = fidelity_options(ns)
+    if ns.resume is not None and (ns.out is not None or ns.config is not None or fidelity):
+        p.error("--resume continues a run with its own config.yaml; do not combine it with --out, --config "
+                "or fidelity options")
+    return Args(sim=ns.sim, fidelity=fidelity, preset=ns.preset, total_steps=ns.total_steps, seed=ns.seed,
+                out=ns.out, n_envs=ns.n_envs, config=ns.config, resume=ns.resume, device=ns.device)
 
 
 def resolve_config(args: Args) -> dict:
@@ -106,14 +112,11 @@ def resolve_config(args: Args) -> dict:
         cfg["total_steps"] = args.total_steps
     if args.n_envs is not None:
         cfg["n_envs"] = args.n_envs
-    env_options = {"sim": args.sim}
-    if args.fluid_model is not None:
-        env_options["fluid_model"] = args.fluid_model
-    return {"preset": args.preset, "seed": args.seed, "device": args.device, "env": env_options, **cfg,
-            "versions": _versions()}
+    return {"preset": args.preset, "seed": args.seed, "device": args.device,
+            "env": {"sim": args.sim, **args.fidelity}, **cfg, "versions": versions()}
 
 
-def _versions() -> dict:
+def versions() -> dict:
     import gymnasium
     import mujoco
     import stable_baselines3
@@ -125,15 +128,25 @@ def _versions() -> dict:
 
 
 def make_envs(cfg: dict, seed: int):
-    """Training VecEnv (each env in a Monitor, for episode stats) and a single evaluation env."""
+    """Training VecEnv (each env in a Monitor, for episode stats) and a single evaluation env.
+
+    MuJoCo envs step in this process (DummyVecEnv: microseconds per step). Several LBM envs run in
+    subprocesses (SubprocVecEnv, started with "spawn": each builds its own Taichi runtime, its kernels
+    from the offline cache).
+    """
     import gymnasium
     from stable_baselines3.common.env_util import make_vec_env
+    from stable_baselines3.common.vec_env import SubprocVecEnv
 
     import training  # noqa: F401  (registers the env)
 
     options = dict(cfg["env"])
-    venv = make_vec_env("FishFastStart-v0", n_envs=cfg["n_envs"], seed=seed, env_kwargs=options)
-    eval_env = gymnasium.make("FishFastStart-v0", **options)
+    parallel = options["sim"] == "lbm" and int(cfg["n_envs"]) > 1
+    venv = make_vec_env("FishFastStart-v0", n_envs=cfg["n_envs"], seed=seed, env_kwargs=options,
+                        vec_env_cls=SubprocVecEnv if parallel else None,
+                        vec_env_kwargs={"start_method": "spawn"} if parallel else None)
+    # evaluations measure the nominal fidelity: no domain randomization
+    eval_env = gymnasium.make("FishFastStart-v0", **{k: v for k, v in options.items() if k != "randomize"})
     eval_env.reset(seed=seed + 10_000)
     return venv, eval_env
 
@@ -154,11 +167,56 @@ def default_out(cfg: dict) -> Path:
     return Path("runs/pretrain") / f"{stamp}_{cfg['env']['sim']}_{cfg['preset']}_s{cfg['seed']}"
 
 
-def train(run_dir: Path, cfg: dict, resume: bool) -> Path:
-    """Train (or continue) the run in `run_dir` to cfg['total_steps']; returns the final model path."""
+def new_sac(cfg: dict, venv, run_dir: Path):
+    """A fresh SAC with the run's settings (Table I / the preset), logging to run_dir/tb."""
+    from stable_baselines3 import SAC
+
+    return SAC("MlpPolicy", venv, policy_kwargs={"net_arch": list(cfg["net_arch"])},
+               tensorboard_log=str(run_dir / "tb"), seed=int(cfg["seed"]), device=cfg["device"],
+               verbose=0, **cfg["sac"])
+
+
+def estimate_wall_time(model, venv, eval_env, cfg: dict, remaining: int) -> str:
+    """Time one episode of the training envs (stepped together, random actions) and one evaluation
+    episode, each after a first step (which compiles the LBM kernels); extrapolate to `remaining` env
+    steps and their evaluations (gradient updates not included)."""
+    def random_actions():
+        return [venv.action_space.sample() for _ in range(venv.num_envs)]
+
+    venv.reset()
+    venv.step(random_actions())
+    t0 = time.perf_counter()
+    steps, done = 0, False
+    while not done:  # until the first env ends its episode
+        steps += 1
+        done = any(venv.step(random_actions())[2])
+    step_s = (time.perf_counter() - t0) / steps  # one step of all envs together
+    eval_env.reset()
+    eval_env.step(eval_env.action_space.sample())
+    t0 = time.perf_counter()
+    evaluate_policy_on_directions(model, eval_env, 1)
+    eval_s = time.perf_counter() - t0
+    evals = remaining // int(cfg["eval_every"]) + 1
+    total = remaining / venv.num_envs * step_s + evals * int(cfg["eval_directions"]) * eval_s
+    return (f"one control step of {venv.num_envs} env(s) together {1e3 * step_s:.0f} ms, one evaluation "
+            f"episode {eval_s:.1f} s: {remaining} env steps and {evals} evaluations of "
+            f"{cfg['eval_directions']} episodes take about {_duration(total)}, plus the gradient updates")
+
+
+def _duration(seconds: float) -> str:
+    return f"{seconds / 3600:.1f} h" if seconds > 5400 else f"{seconds / 60:.0f} min"
+
+
+def train(run_dir: Path, cfg: dict, resume: bool, new_model=new_sac, algorithm=None) -> Path:
+    """Train (or continue) the run in `run_dir` to cfg['total_steps']; returns the final model path.
+
+    `new_model(cfg, venv, run_dir)` builds the model of a new run (default: a fresh SAC); a resumed
+    run loads its checkpoint with `algorithm.load` (default SAC).
+    """
     import torch
     from stable_baselines3 import SAC
 
+    algorithm = algorithm or SAC
     torch.set_num_threads(int(cfg["torch_threads"]))
     start_steps = 0
     if resume:
@@ -170,16 +228,18 @@ def train(run_dir: Path, cfg: dict, resume: bool) -> Path:
     remaining = int(cfg["total_steps"]) - start_steps
     venv, eval_env = make_envs(cfg, seed=int(cfg["seed"]) + start_steps)
     if resume:
-        model = SAC.load(model_path, env=venv, device=cfg["device"])
+        model = algorithm.load(model_path, env=venv, device=cfg["device"])
         model.load_replay_buffer(buffer_path)
         print(f"resuming {run_dir} at {start_steps} env steps ({max(remaining, 0)} to go)")
     else:
-        model = SAC("MlpPolicy", venv, policy_kwargs={"net_arch": list(cfg["net_arch"])},
-                    tensorboard_log=str(run_dir / "tb"), seed=int(cfg["seed"]), device=cfg["device"],
-                    verbose=0, **cfg["sac"])
+        model = new_model(cfg, venv, run_dir)
     checkpoint = CheckpointCallback(run_dir, int(cfg["checkpoint_every"]))
     evaluation = EvalCallback(run_dir, eval_env, int(cfg["eval_every"]), int(cfg["eval_directions"]))
+    if not resume:  # the untrained (or pretrained) policy: the learning curve's first point, at step 0
+        evaluation.evaluate(model)
     if remaining > 0:
+        if cfg["env"]["sim"] != "mujoco":
+            print(f"timing: {estimate_wall_time(model, venv, eval_env, cfg, remaining)}", flush=True)
         model.learn(total_timesteps=remaining, reset_num_timesteps=not resume, tb_log_name="sac",
                     callback=[EpisodeLogCallback(run_dir), evaluation, checkpoint], progress_bar=True)
         checkpoint.save()
@@ -196,23 +256,12 @@ def main(argv: list[str] | None = None) -> int:
     try:
         if args.resume is not None:
             run_dir = args.resume
-            if not run_dir.is_dir():
-                raise RunError(f"--resume {run_dir}: no such run folder")
-            cfg = read_config(run_dir)
-            latest_checkpoint(run_dir)  # fail before touching anything
-            if args.total_steps is not None and args.total_steps != cfg["total_steps"]:
-                cfg["total_steps"] = args.total_steps
-                write_config(run_dir, cfg)
-            final = train(run_dir, cfg, resume=True)
+            final = train(run_dir, resume_config(run_dir, args.total_steps), resume=True)
         else:
             cfg = resolve_config(args)
             check_fidelity(cfg["env"])
             run_dir = args.out or default_out(cfg)
-            if run_dir.exists() and any(run_dir.iterdir()):
-                raise RunError(f"--out {run_dir} exists and is not empty; choose a new folder, "
-                               f"or continue it with --resume {run_dir}")
-            run_dir.mkdir(parents=True, exist_ok=True)
-            write_config(run_dir, cfg)
+            start_run(run_dir, cfg)
             final = train(run_dir, cfg, resume=False)
     except RunError as err:
         print(f"error: {err}", file=sys.stderr)

@@ -79,6 +79,28 @@ def latest_checkpoint(run_dir: Path) -> tuple[Path, Path, int]:
     return model, buffer, steps
 
 
+def start_run(run_dir: Path, config: dict) -> None:
+    """Make `run_dir` a new run folder holding config.yaml; refuses a folder that is not empty."""
+    if run_dir.exists() and any(run_dir.iterdir()):
+        raise RunError(f"--out {run_dir} exists and is not empty; choose a new folder, "
+                       f"or continue it with --resume {run_dir}")
+    run_dir.mkdir(parents=True, exist_ok=True)
+    write_config(run_dir, config)
+
+
+def resume_config(run_dir: Path, total_steps: int | None) -> dict:
+    """The config of the run to continue in `run_dir` (with a new `total_steps` if given, saved); checks
+    that the run has a complete checkpoint before anything is touched."""
+    if not run_dir.is_dir():
+        raise RunError(f"--resume {run_dir}: no such run folder")
+    config = read_config(run_dir)
+    latest_checkpoint(run_dir)
+    if total_steps is not None and total_steps != config["total_steps"]:
+        config["total_steps"] = total_steps
+        write_config(run_dir, config)
+    return config
+
+
 def append_csv(path: Path, row: dict) -> None:
     new = not path.exists()
     with open(path, "a", newline="") as f:

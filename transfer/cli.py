@@ -5,7 +5,6 @@ Headless rendering: importing `fidelity` sets MUJOCO_GL=egl when there is no dis
 
 from __future__ import annotations
 
-import argparse
 import sys
 from pathlib import Path
 
@@ -33,24 +32,8 @@ def check_out_file(path: Path, overwrite: bool) -> None:
         raise UsageError(f"--out {path} exists; choose another name or pass --overwrite")
 
 
-def add_env_args(ap: argparse.ArgumentParser) -> None:
-    """--sim and the fidelity options (--fluid-model for mujoco; --resolution, --lattice for lbm)."""
-    ap.add_argument("--sim", default="mujoco", help="fidelity: mujoco (default) or lbm")
-    ap.add_argument("--fluid-model", default=None,
-                    help="MuJoCo fluid model: inertia (the env's default) or ellipsoid")
-    ap.add_argument("--resolution", default=None,
-                    help="LBM preset: cpu (dx 0.02 m, the default), fine (0.01 m) or gpu (0.005 m)")
-    ap.add_argument("--lattice", default=None, help="LBM lattice: D3Q19 (the default) or D2Q9 (2-D section)")
-
-
-def env_options(args: argparse.Namespace) -> dict:
-    """The fidelity options given on the command line (only those set)."""
-    names = ("fluid_model", "resolution", "lattice")
-    return {name: getattr(args, name) for name in names if getattr(args, name, None) is not None}
-
-
 def make_env(sim: str, options: dict, render_mode: str | None = None) -> gym.Env:
-    """The fast-start env for `sim` with fidelity `options` (e.g. from `env_options`)."""
+    """The fast-start env for `sim` with fidelity `options` (e.g. from `fidelity.cli.fidelity_options`)."""
     import training  # noqa: F401 - registers FishFastStart-v0
 
     try:

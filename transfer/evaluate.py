@@ -23,9 +23,10 @@ import sys
 from pathlib import Path
 
 from fidelity.body import BODY_LENGTH
+from fidelity.cli import add_fidelity_args, fidelity_options
 from models.controller import ControllerError
 from models.load import load_controller
-from transfer.cli import UsageError, add_env_args, check_out_dir, env_options, fail, make_env
+from transfer.cli import UsageError, check_out_dir, fail, make_env
 from transfer.metrics import STEADY_WINDOW_S
 from transfer.protocol import HEADING_JITTER_DEG, PAPER_DIRECTIONS, ProtocolError, parse_directions
 from transfer.results import run_protocol, summary, table_markdown, write_metrics_json
@@ -46,7 +47,7 @@ def glue_negative_directions(argv: list[str]) -> list[str]:
 
 def parse_args(argv: list[str] | None) -> argparse.Namespace:
     ap = argparse.ArgumentParser(prog="python -m transfer.evaluate", description=__doc__.split("\n\n")[0])
-    add_env_args(ap)
+    add_fidelity_args(ap)
     ap.add_argument("--controller", nargs="+", action="extend", default=None, metavar="SPEC",
                     help="'baseline', 'baseline:PARAMS.yaml' (other calibration) or the path of a SAC "
                          "model.zip; several are compared side by side (default: baseline)")
@@ -85,7 +86,7 @@ def main(argv: list[str] | None = None) -> int:
         out = args.out or Path("runs/eval") / stamp
         check_out_dir(out, args.overwrite)
         specs = args.controller or ["baseline"]
-        env = make_env(args.sim, env_options(args))
+        env = make_env(args.sim, fidelity_options(args))
         controllers = [load_controller(spec, env) for spec in specs]
     except (UsageError, ProtocolError, ControllerError) as exc:
         return fail(exc)
@@ -96,7 +97,7 @@ def main(argv: list[str] | None = None) -> int:
         results += run_protocol(env, controller, name, directions, args.trials, args.seed)
         print(f"{name}: {len(directions)} directions x {args.trials} trials done", flush=True)
     protocol = {
-        "sim": args.sim, "fidelity_options": env_options(args) or "env defaults",
+        "sim": args.sim, "fidelity_options": fidelity_options(args) or "env defaults",
         "directions_deg": directions,
         "trials": args.trials, "seed": args.seed, "heading_jitter_deg": HEADING_JITTER_DEG,
         "steady_window_s": STEADY_WINDOW_S, "body_length_m": BODY_LENGTH,

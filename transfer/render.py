@@ -20,16 +20,17 @@ import imageio.v2 as imageio
 import numpy as np
 
 from fidelity.body import Overlay
+from fidelity.cli import add_fidelity_args, fidelity_options
 from models.controller import ControllerError
 from models.load import load_controller
-from transfer.cli import UsageError, add_env_args, check_out_file, env_options, fail, make_env
+from transfer.cli import UsageError, check_out_file, fail, make_env
 from transfer.protocol import trial_specs
 from transfer.rollout import run_episode
 
 
 def parse_args(argv: list[str] | None) -> argparse.Namespace:
     ap = argparse.ArgumentParser(prog="python -m transfer.render", description=__doc__.split("\n\n")[0])
-    add_env_args(ap)
+    add_fidelity_args(ap)
     ap.add_argument("--controller", default="baseline",
                     help="'baseline' (default), 'baseline:PARAMS.yaml' or a SAC model.zip path")
     ap.add_argument("--direction", type=float, default=60.0,
@@ -77,7 +78,7 @@ def main(argv: list[str] | None = None) -> int:
         check_out_file(args.out, args.overwrite)
         if args.camera in ("vorticity", "speed") and args.sim != "lbm":
             raise UsageError(f"--camera {args.camera} shows the LBM flow field; use it with --sim lbm")
-        env = make_env(args.sim, env_options(args))
+        env = make_env(args.sim, fidelity_options(args))
         controller = load_controller(args.controller, env)
     except (UsageError, ControllerError) as exc:
         return fail(exc)

@@ -117,13 +117,14 @@ RESOLUTIONS = {
 
 
 def make_config(resolution: str = "cpu", **overrides) -> LBMConfig:
-    """The preset `resolution` ("cpu", "fine", "gpu") with field overrides (e.g. lattice="D2Q9")."""
+    """The preset `resolution` (a key of RESOLUTIONS) with field overrides (e.g. lattice="D2Q9")."""
     if resolution not in RESOLUTIONS:
         raise ValueError(f"unknown resolution {resolution!r}; choose one of {sorted(RESOLUTIONS)}")
     names = {f.name for f in fields(LBMConfig)}
     unknown = sorted(set(overrides) - names)
     if unknown:
         raise ValueError(f"unknown LBM option(s) {unknown}; valid: {sorted(names)}")
+    overrides = {k: tuple(v) if isinstance(v, list) else v for k, v in overrides.items()}  # YAML lists
     return replace(LBMConfig(), **{**RESOLUTIONS[resolution], **overrides})
 
 

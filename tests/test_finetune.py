@@ -1,0 +1,116 @@
+"""`python -m transfer.finetune`: a MuJoCo-pretrained policy fine-tuned on a tiny LBM grid, resumed; the
+replay buffer carried over; policies that do not fit refused before anything is written."""
+
+import json
+import zipfile
+
+import numpy as np
+import pytest
+import yaml
+from stable_baselines3 import SAC
+from stable_baselines3.common.buffers import ReplayBuffer
+
+from training.env import action_space, observation_space
+from training.pretrain import main as pretrain
+from transfer import replay
+from transfer.finetune import main as finetune
+
+TINY_LBM = ["--lbm", "dx=0.04", "--lbm", "window=[0.8,0.8]", "--lbm", "sponge=0.08"]
+
+
+def write_yaml(path, doc):
+    path.write_text(yaml.safe_dump(doc))
+    return path
+
+
+@pytest.fixture(scope="module")
+def pretrained(tmp_path_factory):
+    """A 300-step MuJoCo run (2 envs, [32, 32] networks) with its checkpoint and replay buffer."""
+    root = tmp_path_factory.mktemp("pretrained")
+    small = write_yaml(root / "small.yaml", {"n_envs": 2, "net_arch": [32, 32], "eval_every": 300,
+                                             "eval_directions": 1, "checkpoint_every": 300,
+                                             "sac": {"buffer_size": 2000, "learning_starts": 100}})
+    assert pretrain(["--total-steps", "300", "--config", str(small), "--out", str(root / "run")]) == 0
+    return root / "run"
+
+
+def test_finetune_on_a_tiny_lbm_grid_then_resume(tmp_path, pretrained, capsys):
+    small = write_yaml(tmp_path / "small.yaml", {"total_steps": 60, "eval_every": 60,
+                                                 "eval_directions": 1, "checkpoint_every": 30,
+                                                 "sac": {"batch_size": 16}})
+    out = tmp_path / "ft"
+    assert finetune(["--init", str(pretrained), "--buffer", "0.5", "--critic-warmup", "20", *TINY_LBM,
+                     "--config", str(small), "--out", str(out)]) == 0
+    printed = capsys.readouterr().out
+    assert "carried 150 pretraining transitions over" in printed and "timing: one control step" in printed
+    cfg = yaml.safe_load((out / "config.yaml").read_text())
+    assert cfg["env"] == {"sim": "lbm", "dx": 0.04, "window": [0.8, 0.8], "sponge": 0.08}
+    provenance = cfg["finetune"]
+    assert provenance["init"] == str(pretrained / "model.zip") and provenance["init_steps"] == 300
+    assert provenance["init_env"] == {"sim": "mujoco"} and provenance["buffer"] == 0.5
+    model = SAC.load(out / "model.zip")
+    assert model.num_timesteps == 60  # LBM steps, counted from 0
+    # eval.csv starts with the zero-shot policy at step 0
+    assert [int(row.split(",")[0]) for row in (out / "eval.csv").read_text().splitlines()[1:]] == [0, 60]
+
+    assert finetune(["--resume", str(out), "--total-steps", "90"]) == 0
+    with zipfile.ZipFile(out / "model.zip") as z:
+        data = json.loads(z.read("data"))
+    assert data["num_timesteps"] == 90 and data["actor_starts"] == 20  # warm-up: buffer >= one batch
+    pretrained_actor = SAC.load(pretrained / "model.zip").actor.state_dict()
+    tuned_actor = SAC.load(out / "model.zip").actor.state_dict()
+    assert any(not np.allclose(pretrained_actor[k], tuned_actor[k]) for k in pretrained_actor)
+
+
+def other_spaces_model(path):
+    """An untrained SAC ([32, 32]) on a 12-value observation."""
+    import gymnasium as gym
+
+    class Twelve(gym.Env):
+        observation_space = gym.spaces.Box(-1, 1, (12,), np.float32)
+        action_space = gym.spaces.Box(-1, 1, (5,), np.float32)
+
+    SAC("MlpPolicy", Twelve(), buffer_size=10, policy_kwargs={"net_arch": [32, 32]}).save(path)
+    return path
+
+
+@pytest.mark.parametrize("mismatch, message", [("network", "hidden layers [32, 32]"),
+                                               ("spaces", "observation space")])
+def test_policies_that_do_not_fit_are_refused_before_writing(tmp_path, pretrained, capsys, mismatch, message):
+    init = pretrained if mismatch == "network" else other_spaces_model(tmp_path / "other.zip")
+    config = write_yaml(tmp_path / "c.yaml", {"net_arch": [64, 64]} if mismatch == "network" else {})
+    out = tmp_path / "ft"
+    assert finetune(["--init", str(init), *TINY_LBM, "--config", str(config), "--out", str(out)]) == 2
+    assert message in capsys.readouterr().err
+    assert not out.exists()
+
+
+def test_bad_init_and_buffer_choices_exit_non_zero(tmp_path, pretrained, capsys):
+    out = tmp_path / "ft"
+    assert finetune(["--init", str(tmp_path / "nothing"), "--out", str(out)]) == 2
+    assert "no model.zip" in capsys.readouterr().err
+    alone = tmp_path / "alone"
+    alone.mkdir()
+    (alone / "model.zip").write_bytes((pretrained / "model.zip").read_bytes())
+    assert finetune(["--init", str(alone / "model.zip"), "--buffer", "keep", "--out", str(out)]) == 2
+    assert "no replay buffer" in capsys.readouterr().err
+    with pytest.raises(SystemExit):
+        finetune(["--init", str(pretrained), "--buffer", "1.5"])
+    assert not out.exists()
+
+
+def test_carried_transitions_keep_their_order_in_another_env_layout():
+    """8 envs' transitions, written row by row, land in a 2-env buffer in collection order."""
+    old = ReplayBuffer(40, observation_space(), action_space(), n_envs=8)
+    for step in range(3):  # 3 rows of 8 envs
+        obs = np.full((8, 17), 0, np.float32) + step * 8 + np.arange(8)[:, None]
+        old.add(obs, obs + 0.5, np.zeros((8, 5), np.float32), obs[:, 0], np.zeros(8), [{}] * 8)
+    data = replay.transitions(old)
+    assert data["observations"][:, 0].tolist() == list(range(24))
+    new = ReplayBuffer(100, observation_space(), action_space(), n_envs=2)
+    assert replay.fill(new, data) == 24 and new.pos == 12
+    assert new.observations[:12, :, 0].ravel().tolist() == list(range(24))
+    assert np.array_equal(new.next_observations[:12].reshape(24, 17), data["next_observations"])
+    half = replay.subsample(data, 0.5, np.random.default_rng(0))
+    kept = half["rewards"].tolist()
+    assert len(kept) == 12 and kept == sorted(kept) and len(set(kept)) == 12

@@ -1,0 +1,290 @@
+"""Fine-tune a pretrained SAC policy in another fidelity, usually the LBM: the mission's second stage.
+
+    python -m transfer.finetune --init runs/pretrain/<run> --sim lbm --resolution refined
+    python -m transfer.finetune --init runs/pretrain/<run>/model.zip --buffer 0.1 --critic-warmup 2000
+    python -m transfer.finetune --resume runs/finetune/<run>            # continue a killed run
+
+The pretrained actor, critics, target critics and entropy temperature are loaded into the LBM env; the
+run folder is that of training.pretrain (config.yaml with versions and the --init provenance, checkpoints
+with the replay buffer, episodes.csv, eval.csv, TensorBoard, --resume). Env steps are counted from 0 in
+the new fidelity, so the learning curve is against LBM steps (eval.csv's first row, at step 0, is the
+zero-shot policy). SAC settings come from the preset (default `lbm`, training/hparams.yaml) and --config,
+applied to the loaded model; its learning rate and temperature stay the pretrained ones unless
+--learning-rate / --ent-coef say otherwise.
+
+Transfer options:
+  --buffer keep|drop|FRACTION   the pretraining run's replay buffer (its last checkpoint): all of it, none
+                                (default), or a random fraction, ahead of the LBM transitions
+  --critic-warmup STEPS         LBM env steps of critic-only updates (actor and temperature held) once
+                                updates start; updates start at once with a carried buffer, after one
+                                batch of LBM transitions without one. Exploration uses the pretrained
+                                policy from the first step (no uniform-random warm-up actions).
+  --ent-coef keep|VALUE|auto:VALUE   the pretrained, auto-tuned temperature (default); a fixed one; or
+                                auto-tuning restarted from VALUE
+"""
+
+from __future__ import annotations
+
+import argparse
+import hashlib
+import math
+import sys
+import time
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+from stable_baselines3 import SAC
+
+from fidelity.cli import add_fidelity_args, fidelity_options
+from models.controller import ControllerError, check_spaces
+from training.env import action_space, observation_space
+from training.pretrain import check_fidelity, deep_update, load_presets, train, versions
+from training.runs import RunError, latest_checkpoint, read_config, resume_config, start_run
+from transfer import replay
+
+
+class FinetuneSAC(SAC):
+    """SAC that explores with its (pretrained) policy from the first step and holds the actor and the
+    entropy temperature still until env step `actor_starts` (critic warm-up: their learning rates are 0,
+    so Adam leaves them unchanged while the critics adapt to the new fidelity's returns)."""
+
+    actor_starts: int = 0
+
+    def _sample_action(self, learning_starts, action_noise=None, n_envs=1):
+        return super()._sample_action(0, action_noise, n_envs)
+
+    def _update_learning_rate(self, optimizers) -> None:
+        super()._update_learning_rate(optimizers)
+        if self.num_timesteps < self.actor_starts:
+            for optimizer in (self.actor.optimizer, self.ent_coef_optimizer):
+                for group in getattr(optimizer, "param_groups", []):
+                    group["lr"] = 0.0
+
+
+@dataclass(frozen=True)
+class Init:
+    """The pretrained policy to start from: its model.zip, and the run folder holding it (if any)."""
+
+    model: Path
+    run: Path | None
+
+    @classmethod
+    def find(cls, path: Path) -> Init:
+        model = path / "model.zip" if path.is_dir() else path
+        if not model.is_file() or model.suffix != ".zip":
+            raise RunError(f"--init {path}: no model.zip there; give a finished pretraining run folder or "
+                           "the path of a SAC model.zip (a checkpoint: RUN/checkpoints/<steps>/model.zip)")
+        run = next((p for p in (model.parent, model.parent.parent.parent) if (p / "config.yaml").is_file()),
+                   None)
+        return cls(model, run)
+
+    def buffer(self):
+        """The replay buffer of the pretraining run's last checkpoint."""
+        from stable_baselines3.common.save_util import load_from_pkl
+
+        if self.run is None:
+            raise RunError(f"--init {self.model} is not inside a run folder, so it has no replay buffer to "
+                           "carry over; use --buffer drop or --init RUN_DIR")
+        return load_from_pkl(latest_checkpoint(self.run)[1])
+
+
+def parse_buffer(text: str) -> str | float:
+    if text in ("keep", "drop"):
+        return text
+    try:
+        fraction = float(text)
+    except ValueError:
+        fraction = math.nan
+    if not 0.0 < fraction < 1.0:
+        raise argparse.ArgumentTypeError(f"--buffer {text!r}: use keep, drop or a fraction in (0, 1)")
+    return fraction
+
+
+def parse_ent_coef(text: str) -> str | float:
+    value = text.removeprefix("auto:")
+    if text == "keep":
+        return text
+    try:
+        if float(value) > 0:
+            return text if text.startswith("auto:") else float(value)
+    except ValueError:
+        pass
+    raise argparse.ArgumentTypeError(f"--ent-coef {text!r}: use keep, a positive VALUE or auto:VALUE")
+
+
+def parse_args(argv: list[str] | None) -> argparse.Namespace:
+    p = argparse.ArgumentParser(prog="python -m transfer.finetune", description=__doc__,
+                                formatter_class=argparse.RawDescriptionHelpFormatter)
+    p.add_argument("--init", type=Path, metavar="RUN_DIR|MODEL.zip", help="the pretrained policy")
+    add_fidelity_args(p, default_sim="lbm")
+    p.add_argument("--preset", choices=sorted(load_presets()), default="lbm",
+                   help="SAC settings and budget (default lbm: 20,000 env steps)")
+    p.add_argument("--config", type=Path, help="YAML file overriding preset keys")
+    p.add_argument("--total-steps", type=int, help="env steps in the new fidelity (default: the preset's)")
+    p.add_argument("--n-envs", type=int, help="parallel envs, one process each for the LBM")
+    p.add_argument("--seed", type=int, default=0, help="random seed (default 0)")
+    p.add_argument("--buffer", type=parse_buffer, default="drop", help="keep, drop (default) or FRACTION")
+    p.add_argument("--critic-warmup", type=int, default=1000, metavar="STEPS",
+                   help="critic-only updates for this many env steps (default 1000)")
+    p.add_argument("--learning-rate", type=float, help="learning rate (default: the pretrained one)")
+    p.add_argument("--ent-coef", type=parse_ent_coef, default="keep",
+                   help="keep (default), VALUE or auto:VALUE")
+    p.add_argument("--out", type=Path, help="new run folder (default runs/finetune/<time>_<sim>_s<seed>)")
+    p.add_argument("--resume", type=Path, metavar="RUN_DIR", help="continue a run from its last checkpoint")
+    p.add_argument("--device", default="cpu", help="torch device (default cpu)")
+    ns = p.parse_args(argv)
+    for name in ("total_steps", "n_envs", "learning_rate"):
+        if getattr(ns, name) is not None and getattr(ns, name) <= 0:
+            p.error(f"--{name.replace('_', '-')} must be positive")
+    if ns.critic_warmup < 0:
+        p.error("--critic-warmup must be >= 0")
+    if ns.resume is None and ns.init is None:
+        p.error("give --init RUN_DIR|MODEL.zip (the pretrained policy), or --resume RUN_DIR")
+    if ns.resume is not None and (ns.init is not None or ns.out is not None or ns.config is not None
+                                  or fidelity_options(ns)):
+        p.error("--resume continues a run with its own config.yaml; do not combine it with --init, --out, "
+                "--config or fidelity options")
+    return ns
+
+
+def resolve_config(args: argparse.Namespace, init: Init, init_data: dict) -> dict:
+    """Preset, --config, flags, and the provenance of the pretrained policy."""
+    import yaml
+
+    cfg, overrides = load_presets()[args.preset], {}
+    if args.config is not None:
+        if not args.config.is_file():
+            raise RunError(f"--config {args.config}: no such file")
+        overrides = yaml.safe_load(args.config.read_text()) or {}
+        cfg = deep_update(cfg, overrides)
+    if "net_arch" not in overrides:  # the pretrained networks, unless the config names others
+        cfg["net_arch"] = list(init_data.get("policy_kwargs", {}).get("net_arch", []))
+    for key in ("total_steps", "n_envs"):
+        if getattr(args, key) is not None:
+            cfg[key] = getattr(args, key)
+    init_cfg = read_config(init.run) if init.run is not None else {}
+    provenance = {
+        "init": str(init.model), "init_sha256": hashlib.sha256(init.model.read_bytes()).hexdigest(),
+        "init_run": str(init.run) if init.run is not None else None,
+        "init_steps": int(init_data["num_timesteps"]), "init_env": init_cfg.get("env"),
+        "init_preset": init_cfg.get("preset"), "init_seed": init_cfg.get("seed"),
+        "buffer": args.buffer, "critic_warmup": args.critic_warmup,
+        "learning_rate": args.learning_rate or float(init_data["learning_rate"]), "ent_coef": args.ent_coef,
+    }
+    return {"preset": args.preset, "seed": args.seed, "device": args.device,
+            "env": {"sim": args.sim, **fidelity_options(args)}, **cfg, "finetune": provenance,
+            "versions": versions()}
+
+
+def check_init(init: Init, init_data: dict, cfg: dict) -> None:
+    """Refuse a policy that does not fit: other spaces, or another network than --config names."""
+    try:
+        check_spaces(str(init.model), init_data["observation_space"], init_data["action_space"],
+                     observation_space(), action_space())
+    except ControllerError as err:
+        raise RunError(str(err)) from err
+    net = list(init_data.get("policy_kwargs", {}).get("net_arch", []))
+    if net != list(cfg["net_arch"]):
+        raise RunError(f"--init {init.model} has hidden layers {net}, but this run's config asks for "
+                       f"{list(cfg['net_arch'])}; fine-tuning keeps the pretrained networks: set net_arch: "
+                       f"{net} in --config, or pretrain with the network you want")
+
+
+def read_init(init: Init) -> dict:
+    """The saved attributes of the pretrained model (spaces, hyperparameters), without building it."""
+    from stable_baselines3.common.save_util import load_from_zip_file
+
+    try:
+        data, _, _ = load_from_zip_file(init.model, device="cpu")
+    except Exception as exc:  # not an SB3 archive
+        raise RunError(f"cannot read --init {init.model} as a Stable-Baselines3 model: {exc}") from exc
+    if data is None or data.get("policy_class") is None or "ent_coef" not in data:
+        raise RunError(f"--init {init.model} is not a Stable-Baselines3 SAC model")
+    return data
+
+
+def carried_transitions(init: Init, choice: str | float, seed: int) -> dict | None:
+    """The pretraining transitions to carry over (`--buffer`), checked against the spaces; None for drop."""
+    if choice == "drop":
+        return None
+    buffer = init.buffer()
+    if buffer.obs_shape != observation_space().shape or buffer.action_dim != action_space().shape[0]:
+        raise RunError(f"the replay buffer of {init.run} holds observations {buffer.obs_shape} and actions "
+                       f"({buffer.action_dim},), not this env's; use --buffer drop")
+    try:
+        data = replay.transitions(buffer)
+    except ValueError as err:
+        raise RunError(str(err)) from err
+    return data if choice == "keep" else replay.subsample(data, float(choice), np.random.default_rng(seed))
+
+
+def model_factory(init: Init, carried: dict | None):
+    """`new_model(cfg, venv, run_dir)` for training.pretrain.train: the pretrained SAC, set up for the run."""
+    import torch
+    from stable_baselines3.common.buffers import ReplayBuffer
+
+    def new_model(cfg: dict, venv, run_dir: Path) -> FinetuneSAC:
+        sac, options = cfg["sac"], cfg["finetune"]
+        n_carried = 0 if carried is None else len(carried["rewards"])
+        starts = 0 if n_carried >= int(sac["batch_size"]) else int(sac["batch_size"])
+        settings = {key: sac[key] for key in ("batch_size", "gamma", "tau", "train_freq", "gradient_steps",
+                                               "target_entropy")}
+        model = FinetuneSAC.load(init.model, env=venv, device=cfg["device"], buffer_size=1,
+                                 learning_starts=starts, learning_rate=options["learning_rate"],
+                                 tensorboard_log=str(run_dir / "tb"), verbose=0, **settings)
+        model.actor_starts = starts + int(options["critic_warmup"])
+        model.num_timesteps = 0  # steps in the new fidelity
+        model.set_random_seed(int(cfg["seed"]))
+        model.buffer_size = int(sac["buffer_size"]) + n_carried
+        model.replay_buffer = ReplayBuffer(model.buffer_size, model.observation_space, model.action_space,
+                                           device=model.device, n_envs=venv.num_envs)
+        if carried is not None:
+            print(f"carried {replay.fill(model.replay_buffer, carried)} pretraining transitions over")
+        ent = options["ent_coef"]
+        if isinstance(ent, float):  # a fixed temperature
+            model.ent_coef, model.ent_coef_optimizer = ent, None
+            model.ent_coef_tensor = torch.tensor(ent, device=model.device)
+        elif ent.startswith("auto:"):  # auto-tuning again, from the given value
+            model.ent_coef = f"auto_{ent.removeprefix('auto:')}"
+            model.log_ent_coef = torch.log(torch.tensor([float(ent.removeprefix("auto:"))],
+                                                        device=model.device)).requires_grad_(True)
+            model.ent_coef_optimizer = torch.optim.Adam([model.log_ent_coef], lr=model.lr_schedule(1))
+        return model
+
+    return new_model
+
+
+def default_out(cfg: dict) -> Path:
+    stamp = time.strftime("%Y%m%d-%H%M%S")
+    parts = (stamp, cfg["env"]["sim"], cfg["env"].get("resolution"), f"s{cfg['seed']}")
+    name = "_".join(str(part) for part in parts if part is not None)
+    return Path("runs/finetune") / name
+
+
+def main(argv: list[str] | None = None) -> int:
+    args = parse_args(argv)
+    try:
+        if args.resume is not None:
+            final = train(args.resume, resume_config(args.resume, args.total_steps), resume=True,
+                          algorithm=FinetuneSAC)
+        else:
+            init = Init.find(args.init)
+            init_data = read_init(init)
+            cfg = resolve_config(args, init, init_data)
+            check_init(init, init_data, cfg)
+            carried = carried_transitions(init, args.buffer, args.seed)
+            check_fidelity(cfg["env"])
+            run_dir = args.out or default_out(cfg)
+            start_run(run_dir, cfg)
+            final = train(run_dir, cfg, resume=False, new_model=model_factory(init, carried),
+                          algorithm=FinetuneSAC)
+    except RunError as err:
+        print(f"error: {err}", file=sys.stderr)
+        return 2
+    print(f"saved {final}")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -64,6 +64,16 @@ def all_finite(x: np.ndarray) -> bool:
     return math.isfinite(float(np.dot(x, x)))
 
 
+def check_targets(joint_targets) -> np.ndarray:
+    """Joint targets (rad) as a float64 (N_JOINTS,) array; a wrong shape, NaN or inf raise ValueError."""
+    targets = np.asarray(joint_targets, dtype=np.float64)
+    if targets.shape != (N_JOINTS,):
+        raise ValueError(f"joint_targets must have shape ({N_JOINTS},), got {targets.shape}")
+    if not all_finite(targets):
+        raise ValueError(f"joint_targets contain NaN or inf: {targets}; pass finite angles in rad")
+    return targets
+
+
 class FishBody(FishPhysics):
     """MuJoCo articulated fish with the shared servo; subclasses configure the fluid.
 
@@ -90,6 +100,8 @@ class FishBody(FishPhysics):
             act.ctrlrange = [-servo.joint_range, servo.joint_range]
         self._configure(spec)
         self.model = spec.compile()
+        # a diverged state raises in `step` instead of MuJoCo's silent reset to the start pose
+        self.model.opt.disableflags |= mujoco.mjtDisableBit.mjDSBL_AUTORESET
         self.data = mujoco.MjData(self.model)
         self.physics_dt = float(physics_dt)  # a subclass may integrate MuJoCo in finer steps
         self.control_dt = control_dt
@@ -129,11 +141,7 @@ class FishBody(FishPhysics):
         return self.state()
 
     def step(self, joint_targets: np.ndarray) -> FishState:
-        targets = np.asarray(joint_targets, dtype=np.float64)
-        if targets.shape != (N_JOINTS,):
-            raise ValueError(f"joint_targets must have shape ({N_JOINTS},), got {targets.shape}")
-        if not all_finite(targets):
-            raise ValueError(f"joint_targets contain NaN or inf: {targets}; pass finite angles in rad")
+        targets = check_targets(joint_targets)
         limit = self.servo.joint_range
         self.data.ctrl[:] = np.minimum(np.maximum(targets, -limit), limit)
         self._advance(self.n_substeps)

@@ -1,4 +1,5 @@
-# Two commands for a fresh machine:  `make demo` (set up, pretrain, evaluate, plot, video)  and  `make test`.
+# Two commands for a fresh machine:  `make demo` (set up, pretrain, evaluate, plot, video, fine-tune in the LBM,
+# compare)  and  `make test`.
 PYTHON ?= python3
 VENV ?= .venv
 PY := $(VENV)/bin/python
@@ -7,6 +8,10 @@ TORCH ?= torch==2.13.0
 DEMO_STEPS ?= 200000
 DEMO ?= runs/demo
 DEMO_RUN := $(DEMO)/pretrain
+# the demo's fine-tuning in the LBM: preset and LBM env steps (cpu: dx 0.02 m, about 1.5 s per episode)
+DEMO_LBM ?= cpu
+DEMO_FT_STEPS ?= 1000
+DEMO_FT := $(DEMO)/finetune
 
 .PHONY: setup demo test lint bench clean
 
@@ -29,7 +34,17 @@ demo: setup
 	$(PY) -m transfer.curves $(DEMO_RUN) --out $(DEMO)/learning_curve.png --overwrite
 	$(PY) -m transfer.evaluate --controller baseline $(DEMO_RUN)/model.zip --out $(DEMO)/eval --overwrite
 	$(PY) -m transfer.render --controller $(DEMO_RUN)/model.zip --direction 60 --out $(DEMO)/video_60deg.mp4 --overwrite
-	@echo "demo outputs in $(DEMO)/: learning_curve.png, eval/ (table.md, metrics.json, figures), video_60deg.mp4"
+	@if [ -f $(DEMO_FT)/checkpoints/progress.json ] && [ ! -f $(DEMO_FT)/model.zip ]; then \
+		$(PY) -m transfer.finetune --resume $(DEMO_FT); \
+	elif [ ! -f $(DEMO_FT)/model.zip ]; then \
+		rm -rf $(DEMO_FT); \
+		$(PY) -m transfer.finetune --init $(DEMO_RUN) --resolution $(DEMO_LBM) --total-steps $(DEMO_FT_STEPS) \
+			--critic-warmup 200 --out $(DEMO_FT); \
+	fi
+	$(PY) -m transfer.compare --pretrained $(DEMO_RUN) --finetuned $(DEMO_FT) --directions 60,150 --trials 1 \
+		--out $(DEMO)/compare --overwrite
+	@echo "demo outputs in $(DEMO)/: learning_curve.png, eval/ (table.md, metrics.json, figures), video_60deg.mp4,"
+	@echo "  finetune/ (the policy fine-tuned in the LBM), compare/ (report.md: MuJoCo vs zero-shot vs fine-tuned)"
 
 test: setup
 	$(PY) -m ruff check .

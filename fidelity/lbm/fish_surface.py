@@ -109,6 +109,19 @@ def _cross(a: np.ndarray, b: np.ndarray, out: np.ndarray) -> np.ndarray:
     return out
 
 
+def retracted(profile: Profile, retraction: float) -> Profile:
+    """`profile` with every half-width, half-height and fin half-span shrunk by `retraction` (m), at
+    least to a tenth of its value: the marker surface placed inside the skin, for a diffuse interface
+    whose immersed boundary drags about a cell of fluid beyond its markers (Breugem 2012 retract by a
+    fixed fraction of the cell; fish_added_mass measures the layer)."""
+    def shrink(x):
+        return np.maximum(np.asarray(x) - retraction, 0.1 * np.asarray(x))
+
+    root, tip, span_root, span_tip = profile.fin
+    return Profile(profile.s, shrink(profile.half_width), shrink(profile.half_height), profile.link_starts,
+                   (root, tip, float(shrink(span_root)), float(shrink(span_tip))))
+
+
 def _ellipse_perimeter(a, b):
     """Ramanujan's approximation (m)."""
     return math.pi * (3 * (a + b) - np.sqrt((3 * a + b) * (a + 3 * b)))
@@ -135,7 +148,7 @@ class FishSurface:
     """
 
     def __init__(self, model: mujoco.MjModel, spacing: float, dim: int = 3, blend: float = 1.0,
-                 oversample: int = 8):
+                 oversample: int = 8, retraction: float = 0.0):
         if dim not in (2, 3):
             raise ValueError(f"dim must be 2 or 3, got {dim}")
         if spacing <= 0:
@@ -143,8 +156,11 @@ class FishSurface:
         if int(oversample) != oversample or oversample < 1:
             raise ValueError(f"oversample (dense points per marker spacing) must be a positive integer, "
                              f"got {oversample}")
+        if retraction < 0:
+            raise ValueError(f"marker retraction must be >= 0, got {retraction} m")
         self.model, self.dim, self.spacing = model, dim, spacing
-        self.profile = prof = profile_from_model(model)
+        outer = profile_from_model(model)  # the skin
+        self.profile = prof = retracted(outer, retraction)  # where the markers lie
         first = model.body("link0").id
         self._links = slice(first, first + N_LINKS)
         self._root = model.body_rootid[first]
@@ -221,7 +237,7 @@ class FishSurface:
         # pose-independent parts of every pose's arrays: the fin's rows
         self._fin_weight = np.array(fin_w)
         self._fin_depth = np.full(len(fin_pts), np.mean(fin_depth))
-        self.link_depth = link_heights(prof)  # (N_LINKS,) m, 2-D depth of each link's body markers
+        self.link_depth = link_heights(outer)  # (N_LINKS,) m, 2-D depth of each link's body markers
         self._fin_link = np.zeros((len(fin_pts), N_LINKS))
         self._fin_link[:, -1] = 1.0
         self._n_body = n_body

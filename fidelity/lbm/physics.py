@@ -80,6 +80,7 @@ class LBMConfig:
     max_lattice_speed: float = 0.2  # cells/step allowed at max_surface_speed (lattice Mach 0.35)
     ib_iterations: int = 3  # multi-direct forcing passes
     kernel: str = "roma3"  # IB delta kernel
+    retraction: float = 0.0  # near-body cells: the fish's markers lie this far inside its skin (fish_surface)
     added_mass: float = 2.0  # factor on the added mass rho pi (h + dx)^2 per length carried by each link
     mujoco_substeps: int = 4  # MuJoCo RK4 steps per physics (coupling) step, fluid wrench held constant
     check_every: int = 25  # LBM steps between divergence checks
@@ -215,7 +216,8 @@ class LBMFishPhysics(FishBody):
         if self.dim == 3:
             cells.append(int(round(cfg.tank[2] / dx)))
         self.window = Window(tuple(cells), dx, cfg.tank)
-        self.surface = FishSurface(self.model, spacing=near.dx, dim=self.dim)
+        self.surface = FishSurface(self.model, spacing=near.dx, dim=self.dim,
+                                   retraction=cfg.retraction * near.dx)
         sponge = int(round(cfg.sponge / dx)) if cfg.boundary == "far_field" else 0
         side = bc.Face(cfg.boundary, sponge=sponge)
         faces = {"x-": side, "x+": side, "y-": side, "y+": side}

@@ -296,3 +296,16 @@ def test_bad_input_is_refused(physics):
     with pytest.raises(ValueError, match="not finite"):
         surf.pose(d)
     posed(physics)
+
+
+def test_retraction_moves_the_markers_inside_the_skin(physics):
+    """Retracted by r, every section's half-width and half-height and the fin's half-span shrink by r:
+    the straight fish's markers reach r less far from its midline in y and z (fin and body alike)."""
+    dx, r, d = 0.01, 0.006, posed(physics)
+    straight = FishSurface(physics.model, spacing=dx, dim=3).pose(d).positions
+    retracted = FishSurface(physics.model, spacing=dx, dim=3, retraction=r).pose(d).positions
+    for axis in (1, 2):
+        reach = np.abs(straight[:, axis] - d.xpos[1, axis]).max()
+        assert np.abs(retracted[:, axis] - d.xpos[1, axis]).max() == pytest.approx(reach - r, abs=0.1 * dx)
+    with pytest.raises(ValueError, match="retraction"):
+        FishSurface(physics.model, spacing=dx, retraction=-0.001)

@@ -10,7 +10,7 @@ velocities). Rows:
   hierarchy must reproduce the uniform grid): displacement and peak speed within 10 %, heading within 3°;
 - `default` against the run of the finest near-body spacing (the convergence criterion of issue 13), with
   the same tolerances.
-Each episode's history is written to out/fish_convergence_<preset>_<controller>.csv.
+Each episode's history is written to out/fish_convergence_<preset>_<controller>_r<retraction>.csv.
 """
 
 from __future__ import annotations
@@ -38,13 +38,14 @@ def bang_bang(step: int) -> np.ndarray:
 CONTROLLERS = {"baseline60": 60.0, "baseline150": 150.0, "bangbang": 60.0}  # goal direction, deg
 
 
-def episode(preset: str, controller: str, lattice: str = "D3Q19") -> dict[str, np.ndarray]:
-    """One episode's history: t (s), com (n, 2) m, com_vel (n, 2) m/s, heading (rad, unwrapped)."""
+def episode(preset: str, controller: str, lattice: str = "D3Q19", **options) -> dict[str, np.ndarray]:
+    """One episode's history: t (s), com (n, 2) m, com_vel (n, 2) m/s, heading (rad, unwrapped);
+    `options`: LBMConfig fields on top of the preset."""
     import training  # noqa: F401  (registers the env)
     from models.baseline import BaselineController
 
     goal = math.radians(CONTROLLERS[controller])
-    env = gymnasium.make("FishFastStart-v0", sim="lbm", resolution=preset, lattice=lattice)
+    env = gymnasium.make("FishFastStart-v0", sim="lbm", resolution=preset, lattice=lattice, **options)
     obs, _ = env.reset(seed=0, options={"heading": 0.0, "escape_direction": goal})
     policy = BaselineController.for_env(env) if controller.startswith("baseline") else None
     states, done, step = [env.unwrapped.state], False, 0
@@ -84,8 +85,10 @@ def _agreement(name: str, got: dict, ref: dict) -> list[dict]:
 
 @register("fish_convergence")
 def convergence(quick: bool, out: Path, presets: str = "fine,refined,refined2", default: str = "refined",
-                controllers: str = "baseline60,baseline150,bangbang", lattice: str = "D3Q19") -> list[dict]:
-    """Rows of the module doc; quick: the baseline at 60 deg only, D2Q9, presets fine and refined."""
+                controllers: str = "baseline60,baseline150,bangbang", lattice: str = "D3Q19",
+                retraction: float = 0.0) -> list[dict]:
+    """Rows of the module doc; quick: the baseline at 60 deg only, D2Q9, presets fine and refined.
+    `retraction`: the fish markers' retraction in near-body cells (LBMConfig.retraction)."""
     if quick:
         presets, controllers, lattice = "fine,refined", "baseline60", "D2Q9"
     names, ctrls = presets.split(","), controllers.split(",")
@@ -94,8 +97,8 @@ def convergence(quick: bool, out: Path, presets: str = "fine,refined,refined2", 
     results = {}
     for ctrl in ctrls:
         for name in names:
-            h = episode(name, ctrl, lattice)
-            write_history(Path(out) / f"fish_convergence_{name}_{ctrl}.csv",
+            h = episode(name, ctrl, lattice, retraction=retraction)
+            write_history(Path(out) / f"fish_convergence_{name}_{ctrl}_r{retraction:g}.csv",
                           {"t_s": h["t"], "x_m": h["com"][:, 0], "y_m": h["com"][:, 1],
                            "vx_m_s": h["com_vel"][:, 0], "vy_m_s": h["com_vel"][:, 1],
                            "heading_rad": h["heading"]})

@@ -101,17 +101,24 @@ def parse_args(argv: list[str] | None, prog: str = "python -m training.pretrain"
                 out=ns.out, n_envs=ns.n_envs, config=ns.config, resume=ns.resume, device=ns.device)
 
 
+def preset_config(preset: str, config: Path | None, total_steps: int | None,
+                  n_envs: int | None) -> tuple[dict, dict]:
+    """The preset's settings, then the --config file's, then the flags; and the file's overrides alone."""
+    cfg, overrides = load_presets()[preset], {}
+    if config is not None:
+        if not config.is_file():
+            raise RunError(f"--config {config}: no such file")
+        overrides = yaml.safe_load(config.read_text()) or {}
+        cfg = deep_update(cfg, overrides)
+    for key, value in (("total_steps", total_steps), ("n_envs", n_envs)):
+        if value is not None:
+            cfg[key] = value
+    return cfg, overrides
+
+
 def resolve_config(args: Args) -> dict:
     """The full run configuration: preset, then --config file, then flags."""
-    cfg = load_presets()[args.preset]
-    if args.config is not None:
-        if not args.config.is_file():
-            raise RunError(f"--config {args.config}: no such file")
-        cfg = deep_update(cfg, yaml.safe_load(args.config.read_text()) or {})
-    if args.total_steps is not None:
-        cfg["total_steps"] = args.total_steps
-    if args.n_envs is not None:
-        cfg["n_envs"] = args.n_envs
+    cfg, _ = preset_config(args.preset, args.config, args.total_steps, args.n_envs)
     return {"preset": args.preset, "seed": args.seed, "device": args.device,
             "env": {"sim": args.sim, **args.fidelity}, **cfg, "versions": versions()}
 

@@ -39,7 +39,7 @@ from stable_baselines3 import SAC
 from fidelity.cli import add_fidelity_args, fidelity_options
 from models.controller import ControllerError, check_spaces
 from training.env import action_space, observation_space
-from training.pretrain import check_fidelity, deep_update, load_presets, train, versions
+from training.pretrain import check_fidelity, load_presets, preset_config, train, versions
 from training.runs import RunError, latest_checkpoint, read_config, resume_config, start_run
 from transfer import replay
 
@@ -150,19 +150,9 @@ def parse_args(argv: list[str] | None) -> argparse.Namespace:
 
 def resolve_config(args: argparse.Namespace, init: Init, init_data: dict) -> dict:
     """Preset, --config, flags, and the provenance of the pretrained policy."""
-    import yaml
-
-    cfg, overrides = load_presets()[args.preset], {}
-    if args.config is not None:
-        if not args.config.is_file():
-            raise RunError(f"--config {args.config}: no such file")
-        overrides = yaml.safe_load(args.config.read_text()) or {}
-        cfg = deep_update(cfg, overrides)
+    cfg, overrides = preset_config(args.preset, args.config, args.total_steps, args.n_envs)
     if "net_arch" not in overrides:  # the pretrained networks, unless the config names others
         cfg["net_arch"] = list(init_data.get("policy_kwargs", {}).get("net_arch", []))
-    for key in ("total_steps", "n_envs"):
-        if getattr(args, key) is not None:
-            cfg[key] = getattr(args, key)
     init_cfg = read_config(init.run) if init.run is not None else {}
     provenance = {
         "init": str(init.model), "init_sha256": hashlib.sha256(init.model.read_bytes()).hexdigest(),

@@ -12,6 +12,8 @@ DEMO_RUN := $(DEMO)/pretrain
 DEMO_LBM ?= cpu
 DEMO_FT_STEPS ?= 1000
 DEMO_FT := $(DEMO)/finetune
+# pytest worker processes: the suite's time is mostly Taichi compiling kernels, one core per process
+TEST_WORKERS ?= 2
 
 .PHONY: setup demo test lint bench clean
 
@@ -48,7 +50,7 @@ demo: setup
 
 test: setup
 	$(PY) -m ruff check .
-	$(PY) -m pytest
+	$(PY) -m pytest -n $(TEST_WORKERS) --dist loadfile
 
 bench: setup
 	$(PY) bench/env_speed.py

@@ -77,7 +77,7 @@ class LBMConfig:
     follow: bool = True  # move the window with the fish
     follow_threshold: int = 1  # cells of drift before the window moves
     max_surface_speed: float = 2.0  # m/s, fastest skin speed expected (bang-bang C-start in MuJoCo: 1.9)
-    max_lattice_speed: float = 0.2  # cells/step allowed at max_surface_speed (lattice Mach 0.35)
+    max_lattice_speed: float | None = None  # cells/step allowed at max_surface_speed; None: `lattice_speed`
     ib_iterations: int = 3  # multi-direct forcing passes
     kernel: str = "roma3"  # IB delta kernel
     retraction: float = 0.0  # near-body cells: the fish's markers lie this far inside its skin (fish_surface)
@@ -91,7 +91,7 @@ class LBMConfig:
             raise ValueError(f"unknown lattice {self.lattice!r}; choose one of {LATTICES}")
         if self.boundary not in ("far_field", "periodic"):
             raise ValueError(f"boundary must be 'far_field' or 'periodic', got {self.boundary!r}")
-        if not (self.dx > 0 and self.max_surface_speed > 0 and 0 < self.max_lattice_speed <= 0.4):
+        if not (self.dx > 0 and self.max_surface_speed > 0 and 0 < self.lattice_speed <= 0.4):
             raise ValueError("dx and max_surface_speed must be > 0 and max_lattice_speed in (0, 0.4]")
         if self.mujoco_substeps < 1:
             raise ValueError(f"mujoco_substeps must be >= 1, got {self.mujoco_substeps}")
@@ -105,6 +105,20 @@ class LBMConfig:
     def near_body_dx(self) -> float:
         """m, the cell size around the fish: that of the finest level."""
         return self.dx / 2 ** (self.levels - 1)
+
+    @property
+    def lattice_speed(self) -> float:
+        """Cells per LBM step of the fastest skin point (at `max_surface_speed`): `max_lattice_speed`, or by
+        default 0.2 (lattice Mach 0.35) in 3-D; in 2-D 0.2 down to a near-body spacing of 0.01 m and
+        0.2 sqrt(spacing / 0.01 m) below it. The 2-D fin is a line whose ends are sharp edges: the flow
+        round an edge grows like (chord / distance)^(1/2), so its peak in the finest cells grows as they
+        shrink, and D2Q9 at 0.005 m diverged at 0.2 (t = 0.72 s, |u| = 0.54 cells/step at the fin); the
+        square root keeps that peak where 0.01 m ran (docs/validation.md)."""
+        if self.max_lattice_speed is not None:
+            return self.max_lattice_speed
+        if self.lattice == "D3Q19":
+            return 0.2
+        return 0.2 * min(1.0, math.sqrt(self.near_body_dx / 0.01))
 
 
 RESOLUTIONS = {
@@ -166,7 +180,7 @@ class LBMFishPhysics(FishBody):
         self.dim = 3 if cfg.lattice == "D3Q19" else 2
         runtime.init(cfg.arch)
         cells_per_step = cfg.max_surface_speed * physics_dt / cfg.dx  # at the fastest skin point
-        self.substeps = max(1, math.ceil(cells_per_step / cfg.max_lattice_speed))
+        self.substeps = max(1, math.ceil(cells_per_step / cfg.lattice_speed))
         self.units = Units(dx=cfg.dx, dt=physics_dt / self.substeps, nu=cfg.nu, rho=cfg.rho)
         fine = 2 ** (cfg.levels - 1)  # the finest level's steps per window step
         self.near_units = Units(dx=cfg.near_body_dx, dt=self.units.dt / fine, nu=cfg.nu, rho=cfg.rho)
@@ -470,9 +484,9 @@ class LBMFishPhysics(FishBody):
 
     def _check_mach(self, lattice_velocity: np.ndarray) -> None:
         fastest = float(np.sqrt((lattice_velocity**2).sum(axis=1).max()))
-        if fastest > self.config.max_lattice_speed * 1.25 and not self._mach_warned:
+        if fastest > self.config.lattice_speed * 1.25 and not self._mach_warned:
             self._mach_warned = True
             warnings.warn(f"t = {self.data.time:.3f} s: a skin point moves at {fastest:.3f} cells per LBM "
-                          f"step (lattice Mach {fastest * math.sqrt(3):.2f}), above max_lattice_speed = "
-                          f"{self.config.max_lattice_speed}; raise max_surface_speed to take more substeps",
+                          f"step (lattice Mach {fastest * math.sqrt(3):.2f}), above the lattice speed "
+                          f"{self.config.lattice_speed:.3g}; raise max_surface_speed to take more substeps",
                           RuntimeWarning, stacklevel=4)

@@ -130,6 +130,22 @@ def test_bad_options_are_refused_with_the_valid_ones():
         LBMFishPhysics(lattice="D2Q9", levels=2, **TINY)  # a 0.8 m window cannot hold the refined box
 
 
+def test_lattice_speed_default_shrinks_with_the_2d_spacing(tiny2d):
+    """3-D: 0.2 cells/step on every preset; 2-D: 0.2 down to 0.01 m, then 0.2 sqrt(spacing / 0.01 m) (the
+    fin's edge flow); an explicit max_lattice_speed wins and the substeps follow it."""
+    assert [make_config(r).lattice_speed for r in ("cpu", "refined", "refined3")] == [0.2] * 3
+    d2 = [make_config(r, lattice="D2Q9").lattice_speed for r in ("cpu", "refined", "refined2", "refined3")]
+    assert d2 == pytest.approx([0.2, 0.2, 0.2 / math.sqrt(2), 0.1])
+    assert make_config("refined3", lattice="D2Q9", max_lattice_speed=0.3).lattice_speed == 0.3
+    with pytest.raises(ValueError, match="max_lattice_speed in"):
+        make_config("cpu", max_lattice_speed=0.5)
+    # 2 m/s over a 0.004 s physics step at dx = 0.04 m: 0.2 cells, one substep at 0.2 and two at 0.1
+    assert tiny2d.substeps == 1
+    slower = LBMFishPhysics(lattice="D2Q9", max_lattice_speed=0.1, **TINY)
+    assert slower.substeps == 2
+    slower.close()
+
+
 def test_divergence_names_time_step_and_velocity():
     p = LBMFishPhysics(lattice="D2Q9", check_every=1, **TINY)
     p.reset()

@@ -37,3 +37,12 @@ def test_towed_cylinder_quick_matches_fixed(tmp_path):
 def test_sphere_quick(tmp_path):
     rows = sphere.run(quick=True, out=tmp_path)
     assert rows[0]["passed"], rows
+
+
+def test_sphere_refined_quick_matches_uniform(tmp_path):
+    rows = sphere.run_refined(quick=True, out=tmp_path)
+    assert len(rows) == 2 and all(r["passed"] for r in rows), rows
+    names, data = _history(tmp_path / f"sphere_refined_re100_n{sphere.QUICK_RESOLUTION}.csv")
+    assert names == ["t_U_over_D", "C_D", "C_Fy", "C_Fz"]
+    assert len(data) > 100 and np.all(np.isfinite(data))
+    assert np.all(np.diff(data[:, 0]) > 0)

@@ -1,6 +1,7 @@
 """Robustness of the coupled LBM fish: many 1 s episodes of uniformly random actions, counting divergences.
 
     python bench/lbm_robustness.py                         # 100 episodes at "cpu" and 20 at "fine" (3-D)
+    python bench/lbm_robustness.py --preset refined --preset refined2   # 100 and 20 episodes
     python bench/lbm_robustness.py --preset cpu --episodes 10 --lattice D2Q9
     python bench/lbm_robustness.py --json                  # last line: {"cpu": {"episodes": ..., ...}, ...}
 
@@ -23,7 +24,7 @@ import numpy as np
 import training  # noqa: F401  (registers the env)
 from fidelity.lbm.physics import RESOLUTIONS
 
-DEFAULT_EPISODES = {"cpu": 100, "fine": 20, "gpu": 20}
+DEFAULT_EPISODES = {"cpu": 100, "fine": 20, "gpu": 20, "refined": 100, "refined2": 20, "refined3": 5}
 
 
 def run(preset: str, lattice: str, episodes: int) -> dict:
@@ -61,7 +62,9 @@ def main(argv=None) -> int:
                                      formatter_class=argparse.RawDescriptionHelpFormatter)
     parser.add_argument("--preset", action="append", choices=sorted(RESOLUTIONS),
                         help="preset (repeatable; default: cpu and fine)")
-    parser.add_argument("--episodes", type=int, default=None, help="episodes per preset (default 100 / 20)")
+    parser.add_argument("--episodes", type=int, default=None,
+                        help="episodes per preset (default: cpu and refined 100, fine, gpu and refined2 20, "
+                             "refined3 5)")
     parser.add_argument("--lattice", default="D3Q19", choices=("D3Q19", "D2Q9"))
     parser.add_argument("--json", action="store_true", help="print one JSON object on the last line")
     args = parser.parse_args(argv)

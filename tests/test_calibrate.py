@@ -95,6 +95,38 @@ def test_rerun_reuses_the_recordings_and_gives_the_same_yaml(calibrated, capsys)
     assert stamps == {p.name: p.stat().st_mtime_ns for p in (calibrated / "rollouts").iterdir()}
 
 
+def tiny_sac(path, seed):
+    from stable_baselines3 import SAC
+
+    SAC("MlpPolicy", gymnasium.make("FishFastStart-v0"), buffer_size=10, seed=seed, device="cpu",
+        policy_kwargs={"net_arch": [8]}).save(path)
+
+
+def test_policy_rollouts_are_recorded_and_fitted_beside_the_reused_ones(calibrated, tmp_path, capsys):
+    policy = tmp_path / "model.zip"
+    tiny_sac(policy, seed=0)
+    out = tmp_path / "with_policy"
+    (out / "rollouts").mkdir(parents=True)
+    for name in FIT + HELD_OUT:
+        src = calibrated / "rollouts" / f"{name}.npz"
+        (out / "rollouts" / src.name).write_bytes(src.read_bytes())
+    assert calibrate.main(ARGS + ["--policy", str(policy), "--out", str(out)]) == 0
+    printed = capsys.readouterr().out
+    assert "recorded policy0_60deg" in printed and printed.count("recorded ") == 1  # the others reused
+    rec = load_recordings(out, ["policy0_60deg"])[0]
+    assert rec.meta["kind"] == "policy" and rec.meta["policy_sha256"] == recordings.file_sha256(policy)
+    assert rec.actions.shape == (10, 5) and np.all(np.abs(rec.actions) <= 1)
+    prov = yaml.safe_load((out / "fluid.yaml").read_text())["provenance"]
+    assert [r["name"] for r in prov["rollouts"]["fit"]] == FIT + ["policy0_60deg"]
+    assert prov["rollouts"]["fit"][-1]["policy"] == str(policy)
+    assert f"policy0 = `{policy}`" in (out / "report.md").read_text()
+    tiny_sac(policy, seed=1)  # another policy in the same file: only its rollout is recorded again
+    assert calibrate.main(ARGS + ["--policy", str(policy), "--out", str(out), "--overwrite"]) == 0
+    printed = capsys.readouterr().out
+    assert "recorded policy0_60deg" in printed and printed.count("recorded ") == 1
+    assert load_recordings(out, ["policy0_60deg"])[0].meta["policy_sha256"] == recordings.file_sha256(policy)
+
+
 def test_recordings_made_with_other_settings_are_refused(calibrated, tmp_path, capsys):
     out = tmp_path / "resume"
     (out / "rollouts").mkdir(parents=True)
@@ -115,6 +147,7 @@ def test_recordings_made_with_other_settings_are_refused(calibrated, tmp_path, c
     (["--random", "-1"], "--random"),
     (["--max-steps", "51"], "--max-steps"),
     (["--lbm", "nosuch=1"], "unknown LBM option"),
+    (["--policy", "nosuch.zip"], "--policy nosuch.zip"),
 ])
 def test_bad_input_exits_2_and_writes_nothing(tmp_path, capsys, extra, message):
     out = tmp_path / "out"

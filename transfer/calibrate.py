@@ -2,11 +2,12 @@
 
     python -m transfer.calibrate --out runs/calibrate/NAME [--resolution refined] [--lattice D3Q19|D2Q9]
         [--lbm KEY=VALUE ...] [--directions 30,90,150] [--random 4] [--hold-steps 5] [--max-steps 50]
-        [--seed 0] [--max-iterations 40] [--overwrite]
+        [--seed 0] [--policy MODEL.zip ...] [--max-iterations 40] [--overwrite]
 
 Records in the LBM (default preset "refined") the baseline C-start towards each of --directions (deg) and
 --random rollouts of uniform random actions held --hold-steps control steps each (seeded by --seed), each
---max-steps control steps long; within each kind the 2nd, 4th, ... rollouts are held out of the fit. Then
+--max-steps control steps long, and each --policy (a SAC model.zip, deterministic) towards each of
+--directions; within each kind the 2nd, 4th, ... rollouts are held out of the fit. Then
 fits MuJoCo's ellipsoid model (five coefficients per link group and an added-inertia factor per group) so
 that the recorded actions, replayed open loop in MuJoCo from the same start, give the LBM's heading and
 centre-of-mass trajectory (transfer.fluid_fit; docs/calibration.md). Writes into --out:
@@ -38,6 +39,7 @@ from fidelity import fluid_config
 from fidelity.cli import add_fidelity_args, fidelity_options
 from fidelity.fluid_config import COEF_NAMES, GROUPS, FluidConfig
 from models.baseline import BaselineParams
+from models.controller import ControllerError, load_sac
 from training.task import TaskConfig
 from transfer import fluid_fit, recordings
 from transfer.cli import UsageError, fail, make_env
@@ -63,6 +65,9 @@ def parse_args(argv: list[str]) -> argparse.Namespace:
     ap.add_argument("--max-steps", type=int, default=TaskConfig().max_steps,
                     help=f"control steps per rollout (default {TaskConfig().max_steps}, the whole episode)")
     ap.add_argument("--seed", type=int, default=0, help="seed of the random actions (default 0)")
+    ap.add_argument("--policy", type=Path, action="append", default=[], metavar="MODEL.zip",
+                    help="also record this SAC policy towards each direction (repeatable; fit and held out "
+                         "alternately, as the other kinds)")
     ap.add_argument("--max-iterations", type=int, default=40,
                     help="optimizer iterations, each 19 MuJoCo replays of the fit set (default 40)")
     ap.add_argument("--out", type=Path, required=True, help="output folder, e.g. runs/calibrate/refined")
@@ -117,6 +122,15 @@ def check_numbers(args: argparse.Namespace) -> list[float]:
         if not ok:
             raise UsageError(message)
     return directions
+
+
+def check_policies(paths: list[Path], env) -> None:
+    """Each --policy loads as a SAC model with the env's spaces (the LBM env has the MuJoCo env's)."""
+    for path in paths:
+        try:
+            load_sac(path, env)
+        except ControllerError as exc:
+            raise UsageError(f"--policy {path}: {exc}") from exc
 
 
 def check_out(out: Path, overwrite: bool) -> None:
@@ -194,6 +208,8 @@ def provenance(argv: list[str], options: dict, lbm: dict, sets: dict[str, list[R
         info = {"name": spec.name, "kind": spec.kind,
                 "escape_direction_deg": round(math.degrees(spec.escape_direction), 9),
                 "heading_deg": round(math.degrees(spec.heading), 9), "steps": spec.max_steps}
+        if spec.kind == "policy":
+            info["policy"] = spec.policy
         return info | ({"seed": spec.seed, "hold_steps": spec.hold_steps} if spec.kind == "random" else {})
 
     return {
@@ -218,10 +234,15 @@ def report(argv: list[str], out: Path, options: dict, sets: dict[str, list[Rollo
              f"`python -m transfer.calibrate {' '.join(argv)}`", "",
              f"LBM options: `{jsonable(options)}`. Rollouts: {len(sets['fit'])} fitted, "
              f"{len(sets['held_out'])} held out; errors are those of the recorded actions replayed open loop "
-             "in MuJoCo from the same start (docs/calibration.md).", "",
-             "## Trajectory error", "",
-             "| set | MuJoCo model | RMS CoM error [BL] | RMS heading error [deg] | objective |",
-             "|---|---|---:|---:|---:|"]
+             "in MuJoCo from the same start (docs/calibration.md).", ""]
+    policies = sorted({(s.name.split("_")[0], s.policy) for group in sets.values() for s in group
+                       if s.kind == "policy"})
+    if policies:
+        named = ", ".join(f"{name} = `{path}`" for name, path in policies)
+        lines += [f"Policies recorded: {named}.", ""]
+    lines += ["## Trajectory error", "",
+              "| set | MuJoCo model | RMS CoM error [BL] | RMS heading error [deg] | objective |",
+              "|---|---|---:|---:|---:|"]
     for name, by_model in errors.items():
         for model, e in by_model.items():
             a = e["all"]
@@ -242,7 +263,7 @@ def report(argv: list[str], out: Path, options: dict, sets: dict[str, list[Rollo
                 r = e["per_rollout"][spec.name]
                 cells.append(f"{r['rms_com_bl']:.3f} / {r['rms_heading_deg']:.1f} / "
                              f"{r['final_com_bl']:.3f} / {r['final_heading_deg']:.1f}")
-            direction = f"{math.degrees(spec.escape_direction):g}" if spec.kind == "baseline" else "-"
+            direction = f"{math.degrees(spec.escape_direction):g}" if spec.kind != "random" else "-"
             lines.append(f"| {spec.name} | {name} | {spec.kind} | {direction} | {spec.max_steps} | "
                          + " | ".join(cells) + " |")
     lines += ["", "## Fitted parameters", "",
@@ -274,8 +295,10 @@ def main(argv: list[str] | None = None) -> int:
         options, lbm = lbm_options(args)
         directions = check_numbers(args)
         check_out(args.out, args.overwrite)
-        specs = recordings.plan(directions, args.random, args.seed, args.hold_steps, args.max_steps)
         envs = {model: make_env("mujoco", {"fluid_model": model}) for model in ("inertia", "ellipsoid")}
+        check_policies(args.policy, envs["inertia"])
+        specs = recordings.plan(directions, args.random, args.seed, args.hold_steps, args.max_steps,
+                                args.policy)
         control_dt = envs["ellipsoid"].unwrapped.physics.control_dt  # s, the recordings' sample spacing
         baseline = BaselineParams.from_yaml().to_dict()
         metas = {s.name: recordings.expected_meta(s, lbm, control_dt, baseline) for s in specs}

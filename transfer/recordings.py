@@ -1,19 +1,22 @@
 """LBM rollouts for the calibration: which ones, recording them, their .npz files (reused when they match).
 
-Two kinds, each from rest, straight, head along `heading` (rad, world):
+Three kinds, each from rest, straight, head along `heading` (rad, world):
 - "baseline": the closed-loop C-start baseline (`models.baseline`) towards an escape direction;
 - "random": uniform random actions in [-1, 1]^5, each held for `hold_steps` control steps, from
-  `numpy.random.default_rng([seed, index])` (the escape direction only feeds the task's observation).
+  `numpy.random.default_rng([seed, index])` (the escape direction only feeds the task's observation);
+- "policy": a trained SAC policy (`model.zip`, deterministic) towards an escape direction, so that the fit
+  sees the motions the policy makes, which the other two kinds need not cover.
 
 A recording holds the actions sent, (n, 5), and the states after the reset and after each step (n + 1
 samples, SI units, world frame): time (s), centre-of-mass position (m) and velocity (m/s), heading (rad),
 yaw rate (rad/s) and joint angles (rad). Its `meta` is the request that made it (kind, initial conditions,
-seed, steps, control step, the resolved LBM configuration and, for the baseline, its parameters): an
-existing file is reused only when its `meta` equals the request.
+seed, steps, control step, the resolved LBM configuration, for the baseline its parameters, for a policy the
+SHA-256 of its file): an existing file is reused only when its `meta` equals the request.
 """
 
 from __future__ import annotations
 
+import hashlib
 import json
 import math
 import os
@@ -24,7 +27,7 @@ import gymnasium as gym
 import numpy as np
 
 from models.baseline import BaselineController
-from models.controller import Controller
+from models.controller import Controller, load_sac
 from transfer.protocol import TrialSpec
 from transfer.rollout import run_episode
 
@@ -37,12 +40,13 @@ class RolloutSpec:
     """One rollout to record: `name` is its file stem; angles in rad (world frame)."""
 
     name: str
-    kind: str  # "baseline" or "random"
+    kind: str  # "baseline", "random" or "policy"
     heading: float
     escape_direction: float
     seed: int | None  # random actions only
     hold_steps: int  # random actions only: control steps each action is held
     max_steps: int
+    policy: str | None = None  # policy only: the path of its model.zip (its meta holds the file's hash)
 
     def request(self) -> dict:
         """The JSON-ready part of `meta` that this spec fixes."""
@@ -51,12 +55,15 @@ class RolloutSpec:
 
 
 def plan(directions_deg: list[float], n_random: int, seed: int, hold_steps: int,
-         max_steps: int) -> list[RolloutSpec]:
-    """The baseline towards each direction, then `n_random` random-action rollouts (all from heading 0)."""
+         max_steps: int, policies: list[str] = ()) -> list[RolloutSpec]:
+    """The baseline towards each direction, `n_random` random-action rollouts, then each of `policies`
+    (model.zip paths; the i-th named policy<i>) towards each direction; all from heading 0."""
     specs = [RolloutSpec(f"baseline_{d:g}deg", "baseline", 0.0, math.radians(d), None, 0, max_steps)
              for d in directions_deg]
     specs += [RolloutSpec(f"random_s{seed}_{i}", "random", 0.0, 0.0, seed * 1000 + i, hold_steps, max_steps)
               for i in range(n_random)]
+    specs += [RolloutSpec(f"policy{i}_{d:g}deg", "policy", 0.0, math.radians(d), None, 0, max_steps,
+                          str(path)) for i, path in enumerate(policies) for d in directions_deg]
     return specs
 
 
@@ -64,7 +71,7 @@ def split(specs: list[RolloutSpec]) -> tuple[list[RolloutSpec], list[RolloutSpec
     """(fit, held_out): within each kind, in order, the 1st, 3rd, ... are fitted, the 2nd, 4th, ... held
     out."""
     fit, held = [], []
-    for kind in ("baseline", "random"):
+    for kind in ("baseline", "random", "policy"):
         of_kind = [s for s in specs if s.kind == kind]
         fit += of_kind[0::2]
         held += of_kind[1::2]
@@ -111,7 +118,13 @@ class Recording:
 def controller_for(env: gym.Env, spec: RolloutSpec) -> Controller:
     if spec.kind == "baseline":
         return BaselineController.for_env(env)
+    if spec.kind == "policy":
+        return load_sac(spec.policy, env)
     return HeldRandomActions(spec.seed, spec.hold_steps, spec.max_steps)
+
+
+def file_sha256(path: str | Path) -> str:
+    return hashlib.sha256(Path(path).read_bytes()).hexdigest()
 
 
 def expected_meta(spec: RolloutSpec, lbm_config: dict, control_dt: float, baseline: dict) -> dict:
@@ -119,6 +132,8 @@ def expected_meta(spec: RolloutSpec, lbm_config: dict, control_dt: float, baseli
     meta = {"format": FORMAT, **spec.request(), "control_dt": control_dt, "lbm": lbm_config}
     if spec.kind == "baseline":
         meta["baseline"] = baseline
+    if spec.kind == "policy":
+        meta["policy_sha256"] = file_sha256(spec.policy)
     return json.loads(json.dumps(meta))
 
 

@@ -210,7 +210,8 @@ def test_report_learning_numbers_agree_with_metrics_json(report):
     assert learn["curves"]["fine-tuned"]["steps_to_threshold"] == pytest.approx(2.5 / 2.8 * 50)
     assert learn["ratio_finetuned_to_scratch"] == pytest.approx(2.5 / 2.8 * 50 / 75)
     rows = {row[0]: row for row in table_after(md, "## Learning in the LBM")}
-    assert rows["scratch"][1:3] == ["2", "300"]  # two seeds, on the 300-point common grid of transfer.curves
+    assert rows["scratch"][1:3] == ["2", "3 / 3"]  # two seeds of three evaluations each
+    assert learn["curves"]["scratch"]["evaluations_per_run"] == [3, 3]
     for label, c in learn["curves"].items():
         assert rows[label][3:] == [f"{c['final_step']:.0f}", f"{c['final_return']:.3f}",
                                    f"{c['steps_to_threshold']:.0f}"]

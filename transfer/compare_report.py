@@ -82,7 +82,8 @@ def steps_to_reach(steps: np.ndarray, values: np.ndarray, level: float) -> float
 
 def _curve_record(c: LearningCurve, level: float | None) -> dict:
     reached = steps_to_reach(c.steps, c.mean, level) if level is not None else None
-    return {"runs": [r.name for r in c.runs], "steps": c.steps.tolist(), "mean_return": c.mean.tolist(),
+    return {"runs": [r.name for r in c.runs], "evaluations_per_run": [len(r.steps) for r in c.runs],
+            "steps": c.steps.tolist(), "mean_return": c.mean.tolist(),
             "std_return": c.spread.tolist(), "final_step": float(c.steps[-1]),
             "final_return": float(c.mean[-1]), "steps_to_threshold": reached,
             "by_first_evaluation": reached is not None and reached == float(c.steps[0])}
@@ -224,13 +225,15 @@ def learning_section(doc: dict) -> list[str]:
                   f"from-scratch mean curve (final return {final:.3f}): 90 % of it for a positive return, "
                   "within 10 % of it for a negative one. Steps to reach it: the first crossing of the mean "
                   "curve, linear between the two evaluations around it.", ""]
-    lines += ["| Curve | Runs | Evaluations | Final LBM step | Final return | LBM steps to the threshold |",
+    lines += ["| Curve | Runs | Evaluations per run | Final LBM step | Final return "
+              "| LBM steps to the threshold |",
               "|---|---:|---:|---:|---:|---:|"]
     for label, c in learn["curves"].items():
         reach = _steps(c["steps_to_threshold"]) if learn["threshold"] is not None else "–"
         if c["by_first_evaluation"] and c["steps_to_threshold"] > 0:
             reach += " (already at the first evaluation: at most this)"
-        lines.append(f"| {label} | {len(c['runs'])} | {len(c['steps'])} | {c['final_step']:.0f} | "
+        evaluations = " / ".join(str(n) for n in c["evaluations_per_run"])
+        lines.append(f"| {label} | {len(c['runs'])} | {evaluations} | {c['final_step']:.0f} | "
                      f"{c['final_return']:.3f} | {reach} |")
     lines.append("")
     if "ratio_finetuned_to_scratch" in learn:

@@ -133,3 +133,11 @@ def equilibrium(lat: ti.template(), drho, u):
             x = base + cu * (3.0 + 4.5 * cu)
             geq[i] = wi * (drho + (x + drho * x))  # rho x, without rounding rho = 1 + drho
     return geq
+
+
+@ti.func
+def equilibrium_one(w, cu, uu, drho):
+    """One shifted equilibrium population, as `equilibrium` writes it, for a direction known only at run
+    time: weight w, cu = c_i . u, uu = u . u, density 1 + drho."""
+    x = -1.5 * uu + cu * (3.0 + 4.5 * cu)
+    return w * (drho + (x + drho * x))

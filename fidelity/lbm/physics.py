@@ -45,16 +45,19 @@ import numpy as np
 from fidelity.body import N_LINKS, FishBody, ServoConfig
 from fidelity.lbm import boundary as bc
 from fidelity.lbm import runtime
+from fidelity.lbm.fish_shape import FIN, N_PARTS, FishShape
 from fidelity.lbm.fish_surface import FishSurface, link_heights, profile_from_model
 from fidelity.lbm.geometry import MarkerSet
 from fidelity.lbm.immersed import ImmersedBoundary
 from fidelity.lbm.refine import RefinedLBM, round_patch
 from fidelity.lbm.render import FIELD_KINDS, field_frame, outline_from_sides
+from fidelity.lbm.sharp import SharpBoundary
 from fidelity.lbm.solver import LBMDivergenceError
 from fidelity.lbm.units import Units
 from fidelity.lbm.window import Window
 
 LATTICES = ("D3Q19", "D2Q9")
+BODIES = ("ib", "sharp")
 DEFAULT_VMAX = {"vorticity": 30.0, "speed": 0.5}  # colour scales of rendered fields: 1/s, m/s
 
 
@@ -78,6 +81,7 @@ class LBMConfig:
     follow_threshold: int = 1  # cells of drift before the window moves
     max_surface_speed: float = 2.0  # m/s, fastest skin speed expected (bang-bang C-start in MuJoCo: 1.9)
     max_lattice_speed: float | None = None  # cells/step allowed at max_surface_speed; None: `lattice_speed`
+    body: str = "ib"  # the body boundary: "ib" (diffuse immersed boundary) or "sharp" (link-wise, sharp.py)
     ib_iterations: int = 3  # multi-direct forcing passes
     kernel: str = "roma3"  # IB delta kernel
     retraction: float = 0.0  # near-body cells: the fish's markers lie this far inside its skin (fish_surface)
@@ -87,6 +91,8 @@ class LBMConfig:
     arch: str = "cpu"  # Taichi backend: "cpu", "auto", "cuda", ...
 
     def __post_init__(self):
+        if self.body not in BODIES:
+            raise ValueError(f"unknown body boundary {self.body!r}; choose one of {BODIES}")
         if self.lattice not in LATTICES:
             raise ValueError(f"unknown lattice {self.lattice!r}; choose one of {LATTICES}")
         if self.boundary not in ("far_field", "periodic"):
@@ -201,9 +207,13 @@ class LBMFishPhysics(FishBody):
         self._physical = (plain.body_mass[links].copy(), plain.body_ipos[links].copy())
         profile = profile_from_model(plain)
         rho, factor = self.config.rho, self.config.added_mass
-        dx = self.config.near_body_dx  # the diffuse interface drags fluid about one cell beyond the skin
+        sharp = self.config.body == "sharp"
+        # the diffuse interface drags fluid about one cell beyond the skin; a sharp skin does not
+        dx = 0.0 if sharp else self.config.near_body_dx
         added = strip_inertia(profile, lambda s, w, h: factor * rho * math.pi * (h + dx) ** 2)
-        if self.dim == 3:  # fluid inside the skin: elliptical sections
+        if sharp:  # no fluid inside a sharp skin
+            inside = strip_inertia(profile, lambda s, w, h: 0.0 * w)
+        elif self.dim == 3:  # fluid inside the skin: elliptical sections
             inside = strip_inertia(profile, lambda s, w, h: rho * math.pi * w * h)
         else:  # the 2-D section's area, per unit depth, times the link's height (FishSurface's depth)
             depth = link_heights(profile)
@@ -250,10 +260,19 @@ class LBMFishPhysics(FishBody):
         self._force_scale = near.rho * near.dx ** (self.dim + 1) / near.dt**2  # lattice -> N (2-D: N per m)
         self.link_mass, self.link_com = self._physical  # the fish's own masses, not the added ones
         self.timing = dict.fromkeys(("lbm", "ib", "mujoco", "python"), 0.0)
-        markers = MarkerSet(self._near_cells(self.window.to_lattice(pose.positions)),
-                            pose.weights * self._weight_scale, np.zeros(len(pose.weights), dtype=np.int64))
-        self.ib = ImmersedBoundary(self.fluid.finest, markers, kernel=cfg.kernel,
-                                   iterations=cfg.ib_iterations)
+        if cfg.body == "sharp":
+            self.ib = None
+            self.shape = FishShape(profile_from_model(self.model), near.dx, self.dim)
+            self.sharp = SharpBoundary(self.fluid.finest, N_PARTS, profile=self.shape.profile,
+                                       capacity=self.shape.capacity())
+            self.fluid.finest.force_box = None
+        else:
+            markers = MarkerSet(self._near_cells(self.window.to_lattice(pose.positions)),
+                                pose.weights * self._weight_scale,
+                                np.zeros(len(pose.weights), dtype=np.int64))
+            self.ib = ImmersedBoundary(self.fluid.finest, markers, kernel=cfg.kernel,
+                                       iterations=cfg.ib_iterations)
+            self.sharp = None
         self._outline = FishSurface(self.model, spacing=0.5 * dx, dim=2)
 
     def _patches(self, skin: np.ndarray, sponge: int) -> list:
@@ -296,9 +315,14 @@ class LBMFishPhysics(FishBody):
         state = super().reset(seed, heading)
         self.window.centre_on(state.com_pos)
         self.fluid.initialize(1.0)
-        self.ib.clear()
-        self.ib.take_force_sum()
-        self.fluid.finest.force.fill(0.0)
+        if self.sharp is not None:
+            mujoco.mj_forward(self.model, self.data)
+            self.sharp.initialize(self._pieces(0.0))
+            self.sharp.take_impulse()
+        else:
+            self.ib.clear()
+            self.ib.take_force_sum()
+            self.fluid.finest.force.fill(0.0)
         self._prev_motion = None  # body motion at the last physics step (None: no step yet)
         self._interior_motion = None  # rigid motion of the fluid inside the skin (None: at rest)
         self.fluid_wrench = np.zeros((N_LINKS, 6))
@@ -316,7 +340,10 @@ class LBMFishPhysics(FishBody):
         mujoco.mj_forward(m, d)
         t1 = clock()
         if self.config.follow:
-            self.fluid.shift(self.window.follow(self.centre_of_mass()[0], self.config.follow_threshold))
+            move = self.window.follow(self.centre_of_mass()[0], self.config.follow_threshold)
+            self.fluid.shift(move)
+            if self.sharp is not None:
+                self.sharp.shift(move * 2 ** (len(self.fluid.levels) - 1))
         pose = self.surface.pose(d)
         cells = self.window.to_lattice(pose.positions)
         if self.window.margin(cells) < self._margin:
@@ -330,35 +357,41 @@ class LBMFishPhysics(FishBody):
         near = self.near_units
         speed = pose.velocities[:, : self.dim] * (near.dt / near.dx)
         self._check_mach(speed)
-        weights = pose.weights * self._weight_scale
-        applied, t_ib = 0, 0.0
+        applied, t_body = 0, 0.0
+        if self.sharp is not None:
+            coms = d.xipos[self._links]  # moments about each link's centre of mass (the fin's: the last's)
+            refs = self._near_cells(self.window.to_lattice(np.concatenate([coms, coms[-1:]])))
 
-        def apply_ib() -> None:  # before every step of the finest level
-            nonlocal applied, t_ib
-            ta = clock()
-            self.ib.set_markers(cells + applied * speed, speed, weights if applied == 0 else None)
-            self.ib.apply()
-            self.fluid.finest.force_box = self.ib.box()
-            applied += 1
-            t_ib += clock() - ta
+            def before_finest() -> None:  # the skin at the middle of the coming step of the finest level
+                nonlocal applied, t_body
+                ta = clock()
+                self.sharp.apply(self._pieces(applied + 0.5), refs)
+                applied += 1
+                t_body += clock() - ta
+        else:
+            weights = pose.weights * self._weight_scale
+
+            def before_finest() -> None:  # the markers at the start of the coming step of the finest level
+                nonlocal applied, t_body
+                ta = clock()
+                self.ib.set_markers(cells + applied * speed, speed, weights if applied == 0 else None)
+                self.ib.apply()
+                self.fluid.finest.force_box = self.ib.box()
+                applied += 1
+                t_body += clock() - ta
 
         tb = clock()
         for k in range(self.substeps):
             try:
-                self.fluid.step(1, before_finest=apply_ib)
+                self.fluid.step(1, before_finest=before_finest)
             except LBMDivergenceError as err:
                 raise LBMDivergenceError(f"t = {d.time:.3f} s (physics step {self.steps}, LBM substep {k}): "
                                          f"{err}") from err
         t2 = clock()
-        t_lbm = t2 - tb - t_ib
-        forces = self.ib.take_force_sum()
-        t_ib += clock() - t2
-        # the fluid's force on the body, N (2-D: per unit depth times each marker's depth, m)
-        forces *= -self._force_scale / applied
-        if self.dim == 2:
-            forces = np.concatenate([forces * pose.depth[:, None], np.zeros((len(forces), 1))], axis=1)
+        t_lbm = t2 - tb - t_body
+        hydro = self._sharp_wrench(applied) if self.sharp is not None else self._ib_wrench(pose, applied)
+        t_body += clock() - t2
         internal, compensation = self._inertial_feedback()
-        hydro = self.surface.link_wrenches(d, pose, forces)
         self.fluid_wrench = hydro + internal  # N, N m: the fluid's wrench on each link about its CoM
         d.xfrc_applied[self._links] = self.fluid_wrench + compensation
         t4 = clock()
@@ -368,8 +401,39 @@ class LBMFishPhysics(FishBody):
         timing, t_mujoco = self.timing, t1 - t0 + t5 - t4
         timing["mujoco"] += t_mujoco
         timing["lbm"] += t_lbm
-        timing["ib"] += t_ib
-        timing["python"] += t5 - t0 - t_mujoco - t_lbm - t_ib
+        timing["ib"] += t_body
+        timing["python"] += t5 - t0 - t_mujoco - t_lbm - t_body
+
+    def _ib_wrench(self, pose, applied: int) -> np.ndarray:
+        """The immersed boundary's marker forces over the last `applied` finest steps as the fluid's
+        wrench on each link (N_LINKS, 6) N, N m about its CoM (2-D: per unit depth times each marker's)."""
+        forces = self.ib.take_force_sum() * (-self._force_scale / applied)
+        if self.dim == 2:
+            forces = np.concatenate([forces * pose.depth[:, None], np.zeros((len(forces), 1))], axis=1)
+        return self.surface.link_wrenches(self.data, pose, forces)
+
+    def _sharp_wrench(self, applied: int) -> np.ndarray:
+        """The momentum the sharp skin took from the fluid over the last `applied` finest steps as the
+        fluid's wrench on each link (N_LINKS, 6) N, N m about its CoM; the fin's onto the last link (2-D:
+        per unit depth times each part's depth, FishShape.depth)."""
+        impulse = self.sharp.take_impulse() * (self._force_scale / applied)
+        impulse[:, 3:] *= self.near_units.dx
+        if self.dim == 2:
+            impulse *= self.shape.depth[:, None]
+        wrench = impulse[:N_LINKS].copy()
+        wrench[-1] += impulse[FIN]
+        return wrench
+
+    def _pieces(self, t: float) -> np.ndarray:
+        """The fish's sharp pieces (FishShape.rows) t finest steps after the state in `data`, in the finest
+        level's cells."""
+        near, d = self.near_units, self.data
+        origin, velocity = self.link_points(np.zeros((N_LINKS, 3)))
+        rot = d.xmat[self._links]
+        yaw = np.arctan2(rot[:, 3], rot[:, 0])
+        return self.shape.rows(self._near_cells(self.window.to_lattice(origin)), yaw,
+                               velocity[:, : self.dim] * (near.dt / near.dx), d.cvel[self._links, 2] * near.dt,
+                               t)
 
     def _inertial_feedback(self) -> tuple[np.ndarray, np.ndarray]:
         """Two (N_LINKS, 6) wrenches about each link's centre of mass over the last physics step: the
@@ -408,7 +472,10 @@ class LBMFishPhysics(FishBody):
     def fluid_momentum(self) -> np.ndarray:
         """Momentum (3,) kg m/s of all the fluid in the window (3-D; for 2-D, per m of depth, (2,))."""
         u = self.units
-        return self.fluid.total_momentum() * u.rho * u.dx ** (self.dim + 1) / u.dt
+        total = self.fluid.total_momentum()
+        if self.sharp is not None:  # the nodes inside a sharp skin are not fluid
+            total = total - self.sharp.solid_mass_momentum()[1] * self.fluid.levels[-1].spacing ** self.dim
+        return total * u.rho * u.dx ** (self.dim + 1) / u.dt
 
     def interior_momentum(self) -> np.ndarray:
         """Momentum (3,) kg m/s of the fluid inside the skin as the coupling books it: moving rigidly with

@@ -16,9 +16,9 @@ the distance to the skin near it); the body's phi is the minimum over its pieces
   link's end plane and ahead of the back link's start plane: it fills the gap a bend opens on the convex
   side (empty for a straight body) and moves with a yaw rate blended between the two links.
 - SPHERE (a circle in 2-D) and HALFSPACE (solid at local y < 0: walls at off-grid positions).
-A PLATE is a zero-thickness, two-sided surface in the piece's local y = 0 plane (the caudal fin, a disk):
-it blocks the links that cross it and has no inside; planform s = s0 - x in [root, tip], |z| <= span(s)
-linear from root to tip (3-D), or a disk x^2 + z^2 <= a^2.
+A PLATE is a zero-thickness, two-sided surface in the piece's local y = 0 plane (the caudal fin): it
+blocks the links that cross it and has no inside; planform s = s0 - x in [root, tip], |z| <= span(s)
+linear from root to tip (3-D).
 """
 
 
@@ -31,7 +31,8 @@ import taichi as ti
 SECTION, JOINT, SPHERE, HALFSPACE, PLATE = 1, 2, 3, 4, 5
 # row layout: kind, part, second part (JOINT: the front link), origin, cos, sin, origin velocity, yaw rate,
 # kind parameters (P_A ...), cell box [P_LO, P_HI)
-P_KIND, P_PART, P_PART2, P_O, P_COS, P_SIN, P_V, P_W, P_A, P_LO, P_HI, NPP = 0, 1, 2, 3, 6, 7, 8, 11, 12, 20, 23, 26
+P_KIND, P_PART, P_PART2, P_O, P_COS, P_SIN, P_V, P_W = 0, 1, 2, 3, 6, 7, 8, 11
+P_A, P_LO, P_HI, NPP = 12, 20, 23, 26
 FAR = 1.0e6  # phi of a point outside a piece's box (cells)
 NO_HIT = 2.0  # link fraction meaning "no crossing"
 TABLE = 1024  # stations of the profile table
@@ -105,20 +106,10 @@ def plate(origin, yaw: float, root: float, tip: float, span_root: float, span_ti
     from span_root to span_tip (3-D)."""
     row = empty_rows(1)[0]
     row[P_KIND], row[P_PART], row[P_PART2] = PLATE, part, -1
-    row[P_A: P_A + 6] = s0, root, tip, span_root, span_tip, 0.0
+    row[P_A: P_A + 5] = s0, root, tip, span_root, span_tip
     set_frame(row, origin, yaw, velocity, yaw_rate)
     span = max(span_root, span_tip)
     set_box(row, (s0 - tip, 0.0, -span), (s0 - root, 0.0, span))
-    return row
-
-
-def disk(centre, yaw: float, radius: float, part: int = 0, velocity=(0.0, 0.0, 0.0)) -> np.ndarray:
-    """A disk of `radius` cells in the local y = 0 plane (normal: the yaw's local y axis)."""
-    row = empty_rows(1)[0]
-    row[P_KIND], row[P_PART], row[P_PART2] = PLATE, part, -1
-    row[P_A: P_A + 6] = 0.0, radius, 0.0, 0.0, 0.0, 1.0
-    set_frame(row, centre, yaw, velocity)
-    set_box(row, (-radius, 0.0, -radius), (radius, 0.0, radius))
     return row
 
 
@@ -227,17 +218,11 @@ def wall_velocity(par: ti.template(), k, p):
 @ti.func
 def in_planform(par: ti.template(), k, x, z, grow):
     """Whether the local point (x, 0, z) lies on plate k's planform grown by `grow` cells (2-D: z = 0)."""
-    res = False
-    if par[k, P_A + 5] > 0.5:  # disk
-        a = par[k, P_A + 1] + grow
-        res = x * x + z * z <= a * a
-    else:
-        s = par[k, P_A] - x
-        root, tip = par[k, P_A + 1], par[k, P_A + 2]
-        t = ti.min(ti.max((s - root) / ti.max(tip - root, 1e-9), 0.0), 1.0)
-        span = par[k, P_A + 3] * (1.0 - t) + par[k, P_A + 4] * t
-        res = root - grow <= s and s <= tip + grow and ti.abs(z) <= span + grow
-    return res
+    s = par[k, P_A] - x
+    root, tip = par[k, P_A + 1], par[k, P_A + 2]
+    t = ti.min(ti.max((s - root) / ti.max(tip - root, 1e-9), 0.0), 1.0)
+    span = par[k, P_A + 3] * (1.0 - t) + par[k, P_A + 4] * t
+    return root - grow <= s and s <= tip + grow and ti.abs(z) <= span + grow
 
 
 @ti.func

@@ -1,21 +1,22 @@
 """A sharp body on an LBMSolver: link-wise interpolated bounce-back, momentum exchange and refill.
 
 Lattice units of the solver (cells, steps), its natural grid coordinates. The body is a union of rigid
-pieces (shapes.py). `apply(pieces)` runs before every solver step, with the pieces posed at the middle of
-that step; it leaves the fused sweep untouched and works on the post-collision populations that the step
-will stream (stepper.py's `_own_post` / `_post_loc` find them in either streaming phase):
+pieces (shapes.py). `apply(pieces, refs)` runs before every solver step, with the pieces posed at the
+middle of that step; it leaves the fused sweep untouched and works on the post-collision populations
+that the step will stream (the stepper's `post_at` / `store_at` find them in either streaming phase):
 
-1. Classify the cells of the pieces' boxes: solid (phi < 0), fluid near the skin ("band": phi < 3 cells
+1. Classify the cells of the pieces' boxes: solid (phi < 0), fluid near the skin ("band": phi < 2 cells,
    or within 2 cells of a plate), and the changes since the last call: fluid covered by the body, solid
    uncovered, and fluid that a plate swept past (it changed sides: `shapes.plate_side`).
-2. Refill the uncovered and swept nodes (Caiazzo 2008, "equilibrium + non-equilibrium extrapolation"):
-   the equilibrium at the wall velocity and the mean density of the valid fluid neighbours (same side,
-   not solid, not refilled), plus the non-equilibrium part of the neighbour most nearly along the normal
-   into the fluid (the phi gradient; for a swept node the plate's normal towards its new side).
+2. Refill the uncovered and swept nodes (Caiazzo 2008, PCFD 8:3, equilibrium plus non-equilibrium
+   extrapolation): the equilibrium at the wall velocity and the density of the fluid neighbour most
+   nearly along the normal into the fluid (the phi gradient; for a swept node the plate's normal towards
+   its new side; a valid neighbour is fluid, on the same side, not refilled), plus that neighbour's
+   non-equilibrium part.
 3. Reset solid nodes to the equilibrium at rest density and the body's velocity (their populations are
    never read by the fluid, so this only keeps them bounded and readable).
-4. For every link from a band node x along c_i that crosses the skin (towards a solid node, through a part
-   thinner than the link, or through a plate) at the fraction q: the population x will pull from
+4. For every link from a band node x along c_i that crosses the skin at the fraction q (towards a solid
+   node, through a part thinner than the link, or through a plate), the population x will pull from
    x + c_i is replaced by the linear interpolated bounce-back of Bouzidi, Firdaouss & Lallemand (2001,
    Phys. Fluids 13:3452) with the moving-wall term of Lallemand & Luo (2003, JCP 184:406), rho_0 = 1:
        q <  1/2: f_ib(x) = 2q f_i(x) + (1 - 2q) f_i(x - c_i) - 6 w_i c_i.u_w
@@ -24,16 +25,21 @@ will stream (stepper.py's `_own_post` / `_post_loc` find them in either streamin
    (thin gaps, both sides of a plate) q < 1/2 falls back to plain bounce-back (as waLBerla's CurvedLinear).
    All values are computed before any is written.
 5. The momentum exchanged, Galilean invariant (Wen et al. 2014, JCP 266:161), per link
-       F = c_i (f_i + f_ib) - u_w (f_i - f_ib)   (unshifted populations),
-   plus the momentum of the nodes covered (to the body) and of the nodes refilled (from the body, minus
-   what a swept node held before; Aidun, Lu & Ding 1998, JFM 373:287), summed per part as a force and a
-   moment about the part's reference point in 64-bit fixed point: integer sums do not depend on the order
-   of the atomic adds, so CPU and GPU runs are deterministic. `take_impulse()` returns the sums (momentum
-   given to each part, lattice units) since the last call.
+       F = c_i (g_i + g_ib) - u_w (g_i - g_ib)
+   with the shifted populations g = f - w: the pressure about the rest state (the rest pressure sums to
+   exactly zero over the links of a closed skin, but on one link of the fish, a part of the skin open at
+   its joints, it would give hundreds of newtons that the joints carry), plus the momentum of the nodes
+   covered (to the body) and of the nodes refilled (from the body, less what a swept node held before;
+   Aidun, Lu & Ding 1998, JFM 373:287), summed per part as a force and a moment about the part's
+   reference point in 64-bit fixed point: integer sums do not depend on the order of the atomic adds, so
+   CPU and GPU runs are deterministic. `take_impulse()` returns the sums (momentum given to each part,
+   lattice units) since the last call.
 
-Cost: the classification walks the pieces' boxes (volume); the rest is proportional to the skin.
+Two kernel launches per step (classification; the rest), each stage a loop of its own: a launch costs
+40-70 us here and every ndarray argument adds 15-20 us, so the body's state lives in fields of its own
+and the pieces are uploaded once (Taichi compiles the kernels once per body, about 6 s in 3-D). Cost:
+the classification walks the pieces' boxes (volume); the rest is proportional to the skin.
 """
-
 
 import numpy as np
 import taichi as ti
@@ -41,13 +47,13 @@ import taichi as ti
 from fidelity.lbm import runtime
 from fidelity.lbm import shapes as sh
 from fidelity.lbm import stepper as st
-from fidelity.lbm.lattice import dot_c, equilibrium, moments
+from fidelity.lbm.lattice import equilibrium_one
 
 SOLID, BAND, UNCOVERED, SWEPT, COVERED, CODE_BITS = 1, 2, 4, 8, 16, 5
-BAND_WIDTH = 3.0  # cells: fluid nodes with phi below this test their links (phi's Lipschitz constant ~1.5)
-THIN = 1.5  # cells: both ends of a link this close to the skin: test its midpoint for a thin part
+BAND_WIDTH = 2.0  # cells: fluid nodes with phi below this test their links (|grad phi| <~ 1.2, links <= 1.5)
 NO_LINK = 1.0e30
 FIXED = float(2**36)  # fixed-point scale of the impulse sums (lattice units)
+MAX_PIECES = 32
 
 
 class SharpBoundaryError(RuntimeError):
@@ -60,56 +66,57 @@ class SharpBoundary:
     section table of SECTION pieces (shapes.Profile); `capacity`: the most band, solid or refilled cells
     (default: every cell of the grid up to 2^20)."""
 
-    def __init__(self, solver, n_parts: int, profile: "sh.Profile | None" = None, capacity: int | None = None):
+    def __init__(self, solver, n_parts: int, profile: "sh.Profile | None" = None,
+                 capacity: int | None = None):
         self.solver, self.st, self.lattice = solver, solver._stepper, solver.lattice
         self.dim, self.n_parts = solver.dim, int(n_parts)
-        shape = solver.shape
+        shape, q = solver.shape, solver.lattice.q
         cap = int(capacity or min(int(np.prod(shape)), 1 << 20))
         self.capacity = cap
+        self.periodic = tuple(solver.faces[2 * a].kind == "periodic" for a in range(self.dim))
+        self.serial = runtime.is_cpu()  # list building in cell order: deterministic lists on the CPU
         self.mark = ti.field(ti.i32, shape)  # gen << CODE_BITS | code of the last classification
         self.side = ti.field(ti.i32, shape)  # gen << 2 | plate side code
         self.phi = ti.field(ti.f32, shape)
-        self.band = ti.Vector.field(self.dim, ti.i32, cap)
-        self.solid = ti.Vector.field(self.dim, ti.i32, cap)
-        self.refill = ti.Vector.field(self.dim, ti.i32, cap)
-        self.count = ti.field(ti.i32, 4)  # band, solid, refill, overflow
-        self.links = ti.field(ti.f32, (cap, self.lattice.q))  # bounced populations of the band's links
-        self.q = ti.field(ti.f32, (cap, self.lattice.q))  # where each link crosses the skin
-        self.hit = ti.field(ti.i32, (cap, self.lattice.q))  # 2 piece + second fluid node
-        self.c = ti.Vector.field(self.dim, ti.i32, self.lattice.q)
-        self.c.from_numpy(self.lattice.c.astype(np.int32))
+        self._scratch = ti.field(ti.i32, shape)  # shift()
+        self.lists = ti.field(ti.i32, (3, cap, self.dim))  # band, solid, refilled cells
+        self.count = ti.field(ti.i32, 4)  # band, solid, refilled, overflow
+        self.links = ti.field(ti.f32, (cap, q))  # bounced populations of the band's links
+        self.q = ti.field(ti.f32, (cap, q))  # where each link crosses the skin
+        self.hit = ti.field(ti.i32, (cap, q))  # 2 piece + (a second fluid node behind)
         self.impulse = ti.field(ti.i64, (self.n_parts, 6))
         self.sums = ti.field(ti.f64, 1 + self.dim)  # solid nodes' mass and momentum
         self.table = ti.field(ti.f32, (sh.TABLE, 2))
         if profile is not None:
             self.table.from_numpy(profile.table())
-        self.periodic = tuple(solver.faces[2 * a].kind == "periodic" for a in range(self.dim))
+        self.par = ti.field(ti.f32, (MAX_PIECES, sh.NPP))
+        self.refs = ti.field(ti.f32, (self.n_parts, 3))
+        self.box = ti.field(ti.i32, 6)  # cells [lo, hi) the pieces may touch
+        self.n_pieces = ti.field(ti.i32, ())
+        self.ip = ti.field(ti.i32, st.N_IPARAMS)  # the solver's grid sizes (nb, n1, n2)
+        self.ip.from_numpy(solver._ip)
+        self.w = ti.field(ti.f32, q)
+        self.w.from_numpy(self.lattice.w.astype(np.float32))
+        self._host = np.zeros((MAX_PIECES + self.n_parts + 1, sh.NPP), np.float32)  # one upload
         self.gen = 1
-        self.serial = runtime.is_cpu()  # list building in cell order: deterministic lists on the CPU
         self.counts = (0, 0, 0)
 
     # ----------------------------------------------------------------------------------- public API
     def initialize(self, pieces: np.ndarray) -> None:
-        """Classify the grid for the pieces without booking any change (after the fluid was set, or moved
-        by whole cells with the body) and reset the solid nodes."""
-        self._classify_all(pieces, init=True)
+        """Classify the grid for the pieces without booking any change (after the fluid was set) and reset
+        the solid nodes."""
+        self._upload(pieces, np.zeros((self.n_parts, 3)))
+        self._classify(self.gen, 1)
         s = self.solver
-        refs = np.zeros((self.n_parts, 3), np.float32)
-        self._reset(s._f, s._ip, s._p, s._phase, self._par, len(self._par), 0, refs)
+        self._boundary(s._f, s._p, s._phase, self.gen, 0)
 
     def apply(self, pieces: np.ndarray, refs: np.ndarray) -> None:
         """Before a solver step: steps 1-5 of the module doc for the pieces (rows of shapes, posed at the
-        middle of the step); moments booked about refs (n_parts, 3) cells (2-D: z ignored)."""
-        refs = np.ascontiguousarray(refs, dtype=np.float32).reshape(self.n_parts, -1)
-        if refs.shape[1] < 3:
-            refs = np.concatenate([refs, np.zeros((self.n_parts, 3 - refs.shape[1]), np.float32)], axis=1)
-        self._classify_all(pieces, init=False)
-        s, par, n = self.solver, self._par, len(self._par)
-        self._refill(s._f, s._ip, s._p, s._phase, par, n, self.gen, refs)
-        self._reset(s._f, s._ip, s._p, s._phase, par, n, 1, refs)
-        self._geometry(par, n, self.gen)
-        self._bounce(s._f, s._ip, s._p, s._phase, par, refs)
-        self._write(s._f, s._ip, s._p, s._phase)
+        middle of the step); moments booked about refs (n_parts, dim or 3) cells."""
+        self._upload(pieces, refs)
+        self._classify(self.gen, 0)
+        s = self.solver
+        self._boundary(s._f, s._p, s._phase, self.gen, 1)
 
     def take_impulse(self) -> np.ndarray:
         """Momentum given to each part since the last call, (n_parts, 6): force x steps (3) and moment
@@ -118,25 +125,35 @@ class SharpBoundary:
         self.impulse.fill(0)
         counts = self.count.to_numpy()
         if counts[3]:
-            raise SharpBoundaryError(f"the body needs more than {self.capacity} band, solid or refilled cells "
-                                     "of the sharp boundary; pass a larger `capacity`")
+            raise SharpBoundaryError(f"the body needs more than {self.capacity} band, solid or refilled "
+                                     "cells of the sharp boundary; pass a larger `capacity`")
         self.counts = tuple(int(v) for v in counts[:3])
         return out
+
+    def shift(self, offset) -> None:
+        """The grid's populations moved by whole cells (LBMSolver.shift: the cell I took those of
+        I + offset): move the classification with them, so that the next apply() sees the changes of the
+        body, not of the grid."""
+        off = np.zeros(3, np.int32)
+        off[: self.dim] = np.asarray(offset, dtype=np.int64).reshape(-1)[: self.dim]
+        if off.any():
+            for field in (self.mark, self.side):
+                self._shifted(field, off)
 
     def solid_mass_momentum(self) -> tuple[float, np.ndarray]:
         """Mass and momentum (dim,) held by the solid nodes now (lattice units): not fluid, so subtract them
         from the solver's totals for the fluid's."""
         s = self.solver
-        self.sums.fill(0.0)
-        self._solid_sums(s._f, s._ip, s._p, s._phase)
+        self._solid_sums(s._f, s._p, s._phase)
         v = self.sums.to_numpy()
         return float(v[0]), v[1:]
 
-    # ----------------------------------------------------------------------------------- internals
-    def _classify_all(self, pieces: np.ndarray, init: bool) -> None:
-        par = np.ascontiguousarray(pieces, dtype=np.float32).reshape(-1, sh.NPP)
-        if not np.isfinite(par).all():
-            raise ValueError("the body's pieces are not finite")
+    # ----------------------------------------------------------------------------------- host side
+    def _upload(self, pieces: np.ndarray, refs: np.ndarray) -> None:
+        """Pieces, reference points and the cell box they span into the fields (one copy); next gen."""
+        par = np.asarray(pieces, dtype=np.float32).reshape(-1, sh.NPP)
+        if len(par) > MAX_PIECES or not np.isfinite(par).all():
+            raise ValueError(f"a body needs 1 to {MAX_PIECES} finite pieces, got {len(par)}")
         lo = np.floor(par[:, sh.P_LO: sh.P_LO + self.dim].min(axis=0)).astype(np.int64)
         hi = np.ceil(par[:, sh.P_HI: sh.P_HI + self.dim].max(axis=0)).astype(np.int64)
         shape = np.asarray(self.solver.shape)
@@ -146,12 +163,33 @@ class SharpBoundary:
             raise SharpBoundaryError(f"the body's cells {lo.tolist()}..{hi.tolist()} reach the grid's faces "
                                      f"(grid {shape.tolist()}, one cell kept free on each side); move or "
                                      "enlarge the grid")
-        box = np.zeros(6, np.int32)
-        box[: self.dim], box[3: 3 + self.dim] = lo, hi
+        host = self._host
+        host[:] = 0.0
+        host[: len(par)] = par
+        r = np.asarray(refs, dtype=np.float32).reshape(self.n_parts, -1)
+        host[MAX_PIECES: MAX_PIECES + self.n_parts, : r.shape[1]] = r
+        host[-1, : self.dim], host[-1, 3: 3 + self.dim], host[-1, 6] = lo, hi, len(par)
+        self._load(host)
         self.gen += 1
-        self._par = par
-        self._classify(par, len(par), box, self.gen, int(init))
-        self._compact(box, self.gen)
+
+    @ti.kernel
+    def _load(self, host: ti.types.ndarray()):
+        for k, j in ti.ndrange(MAX_PIECES, sh.NPP):
+            self.par[k, j] = host[k, j]
+        for k, j in ti.ndrange(self.n_parts, 3):
+            self.refs[k, j] = host[MAX_PIECES + k, j]
+        for a in range(6):
+            self.box[a] = ti.cast(host[MAX_PIECES + self.n_parts, a], ti.i32)
+        self.n_pieces[None] = ti.cast(host[MAX_PIECES + self.n_parts, 6], ti.i32)
+
+    # ----------------------------------------------------------------------------------- helpers
+    @ti.func
+    def _cell(self, which, r):
+        return ti.Vector([self.lists[which, r, a] for a in ti.static(range(self.dim))], dt=ti.i32)
+
+    @ti.func
+    def _c(self, k):
+        return ti.Vector([self.st.c_table[k, a] for a in ti.static(range(self.dim))], dt=ti.i32)
 
     @ti.func
     def _wrap(self, cell):
@@ -167,71 +205,24 @@ class SharpBoundary:
     def _pos(self, cell):
         return [ti.cast(cell[a], ti.f32) for a in ti.static(range(self.dim))]
 
-    @ti.kernel
-    def _classify(self, par: ti.types.ndarray(), n: ti.i32, box: ti.types.ndarray(), gen: ti.i32,
-                  init: ti.i32):
-        for cell in ti.grouped(ti.ndrange(*[(box[a], box[3 + a]) for a in ti.static(range(self.dim))])):
-            p = self._pos(cell)
-            phi, _ = sh.body_phi(par, self.table, n, p)
-            old = self.mark[cell]
-            was_solid = (old >> CODE_BITS) == gen - 1 and (old & SOLID) != 0
-            code = 0
-            if phi < 0.0:
-                code = SOLID
-                if not was_solid and init == 0:
-                    code |= COVERED
-            else:
-                if was_solid and init == 0:
-                    code |= UNCOVERED
-                if phi < BAND_WIDTH:
-                    code |= BAND
-            side = 0
-            for k in range(n):
-                if ti.cast(par[k, sh.P_KIND], ti.i32) == sh.PLATE and side == 0:
-                    side = sh.plate_side(par, k, p)
-            if side > 0 and phi >= 0.0:
-                code |= BAND
-                prev = self.side[cell]
-                if init == 0 and (prev >> 2) == gen - 1 and (prev & 3) != 0 and (prev & 3) != side:
-                    code |= SWEPT
-            self.side[cell] = (gen << 2) | side
-            self.mark[cell] = (gen << CODE_BITS) | code
-            self.phi[cell] = phi
+    @ti.func
+    def _body_phi(self, p):
+        return sh.body_phi(self.par, self.table, self.n_pieces[None], p)
 
     @ti.func
-    def _append(self, lst: ti.template(), slot: ti.template(), cell):
-        idx = ti.atomic_add(self.count[slot], 1)
-        if idx < self.capacity:
-            lst[idx] = cell
-        else:
-            self.count[3] = 1
-
-    @ti.kernel
-    def _compact(self, box: ti.types.ndarray(), gen: ti.i32):
-        for k in range(3):
-            self.count[k] = 0
-        ti.loop_config(serialize=self.serial)
-        for cell in ti.grouped(ti.ndrange(*[(box[a], box[3 + a]) for a in ti.static(range(self.dim))])):
-            code = self.mark[cell] & ((1 << CODE_BITS) - 1)
-            if code & SOLID:
-                self._append(self.solid, 1, cell)
-            elif code & BAND:
-                self._append(self.band, 0, cell)
-            if code & (UNCOVERED | SWEPT):
-                self._append(self.refill, 2, cell)
+    def _moments(self, f: ti.template(), p, ph: ti.template(), cell):
+        """(drho, j) of the post-collision populations of a cell (j a dim-vector)."""
+        drho, j = 0.0, ti.Vector.zero(ti.f32, self.dim)
+        for k in range(self.lattice.q):
+            g = self.st.post_at(f, self.ip, p, ph, k, cell)
+            drho += g
+            j += g * ti.cast(self._c(k), ti.f32)
+        return drho, j
 
     @ti.func
-    def _g(self, f: ti.template(), iv, p, ph: ti.template(), cell):
-        """The post-collision (shifted) populations of a cell, a list of Q scalars."""
-        pos = [cell[a] for a in ti.static(range(self.dim))]
-        return [self.st._own_post(f, iv, p, ph, k, False, pos)[0] for k in ti.static(range(self.lattice.q))]
-
-    @ti.func
-    def _store(self, f: ti.template(), iv, p, ph: ti.template(), cell, g):
-        pos = [cell[a] for a in ti.static(range(self.dim))]
-        for k in ti.static(range(self.lattice.q)):
-            self.st._write(f, iv, p, ti.static(self.st._slot(ph, k)), self.st._post_loc(iv, ph, k, False, pos),
-                           g[k])
+    def _eq(self, k, drho, u):
+        """Shifted equilibrium population k (run-time index) of density 1 + drho, velocity u (dim-vector)."""
+        return equilibrium_one(self.w[k], ti.cast(self._c(k), ti.f32).dot(u), u.dot(u), drho)
 
     @ti.func
     def _fluid(self, cell, gen):
@@ -240,22 +231,28 @@ class SharpBoundary:
         return not ((m >> CODE_BITS) == gen and (m & (SOLID | UNCOVERED | SWEPT)) != 0)
 
     @ti.func
-    def _crosses_plate(self, par: ti.template(), n, p0, p1):
+    def _solid(self, cell, gen):
+        m = self.mark[cell]
+        return (m >> CODE_BITS) == gen and (m & SOLID) != 0
+
+    @ti.func
+    def _crosses_plate(self, p0, p1):
         hit = False
-        for k in range(n):
-            if ti.cast(par[k, sh.P_KIND], ti.i32) == sh.PLATE:
-                hit = hit or sh.plate_crossing(par, k, p0, p1) < 1.0
+        for k in range(self.n_pieces[None]):
+            if ti.cast(self.par[k, sh.P_KIND], ti.i32) == sh.PLATE:
+                if sh.plate_crossing(self.par, k, p0, p1) < 1.0:
+                    hit = True
         return hit
 
     @ti.func
-    def _book(self, par: ti.template(), refs: ti.template(), k, p, force):
-        """Add `force` (list of dim) at point p to piece k's part (a JOINT's split with its front link)."""
-        a = sh.blend(par, k, p)
+    def _book(self, k, p, force):
+        """Add `force` (dim values) at point p to piece k's part (a JOINT's split with its front link)."""
+        a = sh.blend(self.par, k, p)
         for s in ti.static(range(2)):
-            part = ti.cast(par[k, sh.P_PART + s], ti.i32)
+            part = ti.cast(self.par[k, sh.P_PART + s], ti.i32)
             share = a if s == 0 else 1.0 - a
             if part >= 0 and share > 0.0:
-                r = [p[d] - refs[part, d] for d in ti.static(range(self.dim))]
+                r = [p[d] - self.refs[part, d] for d in ti.static(range(self.dim))]
                 fv = [share * force[d] for d in ti.static(range(self.dim))]
                 moment = [0.0, 0.0, r[0] * fv[1] - r[1] * fv[0]]
                 if ti.static(self.dim == 3):
@@ -266,72 +263,29 @@ class SharpBoundary:
                 for d in ti.static(range(3)):
                     ti.atomic_add(self.impulse[part, 3 + d], ti.cast(moment[d] * FIXED, ti.i64))
 
-    @ti.kernel
-    def _refill(self, f: ti.template(), ip: ti.types.ndarray(), p: ti.i32, ph: ti.template(),
-                par: ti.types.ndarray(), n: ti.i32, gen: ti.i32, refs: ti.types.ndarray()):
-        for r in range(self.count[2]):
-            iv = self.st._local(ip, st.N_IPARAMS, ti.i32)
-            cell = self.refill[r]
-            pf = self._pos(cell)
-            swept = (self.mark[cell] & SWEPT) != 0
-            _, k = sh.body_phi(par, self.table, n, pf)
-            normal = ti.Vector.zero(ti.f32, self.dim)
-            if swept:
-                for j in range(n):
-                    if ti.cast(par[j, sh.P_KIND], ti.i32) == sh.PLATE and sh.plate_side(par, j, pf) > 0:
-                        k = j
-                sign = ti.select(sh.plate_side(par, k, pf) == 1, 1.0, -1.0)
-                normal[0], normal[1] = -sign * par[k, sh.P_SIN], sign * par[k, sh.P_COS]
-            else:
-                for a in ti.static(range(self.dim)):
-                    e = ti.Vector.unit(self.dim, a, ti.i32)
-                    normal[a] = self.phi[self._wrap(cell + e)] - self.phi[self._wrap(cell - e)]
-            best, best_dot = -1, -2.0
-            for j in range(1, self.lattice.q):
-                nb = self._wrap(cell + self.c[j])
-                nbf = self._pos(cell + self.c[j])
-                if self._fluid(nb, gen) and not self._crosses_plate(par, n, pf, nbf):
-                    if sh.body_phi(par, self.table, n, nbf)[0] >= 0.0:
-                        cj = ti.cast(self.c[j], ti.f32)
-                        along = normal.dot(cj) / cj.norm()
-                        if along > best_dot:
-                            best, best_dot = j, along
-            uw = sh.wall_velocity(par, k, pf)
-            g_new = ti.Vector(equilibrium(self.lattice, 0.0, uw))
-            if best >= 0:  # the neighbour's density and non-equilibrium part
-                g_nb = ti.Vector(self._g(f, iv, p, ph, self._wrap(cell + self.c[best])))
-                d_nb, j_nb = moments(self.lattice, g_nb)
-                u_nb = [j_nb[a] / (1.0 + d_nb) for a in ti.static(range(self.dim))]
-                g_new = ti.Vector(equilibrium(self.lattice, d_nb, uw)) + g_nb - ti.Vector(equilibrium(self.lattice, d_nb, u_nb))
-            _, j_new = moments(self.lattice, g_new)
-            _, j_old = moments(self.lattice, self._g(f, iv, p, ph, cell))
-            held = ti.select(swept, 1.0, 0.0)  # an uncovered node held no fluid
-            self._book(par, refs, k, pf, [held * j_old[a] - j_new[a] for a in ti.static(range(self.dim))])
-            self._store(f, iv, p, ph, cell, g_new)
-
-    @ti.kernel
-    def _reset(self, f: ti.template(), ip: ti.types.ndarray(), p: ti.i32, ph: ti.template(),
-               par: ti.types.ndarray(), n: ti.i32, book: ti.i32, refs: ti.types.ndarray()):
-        for r in range(self.count[1]):
-            iv = self.st._local(ip, st.N_IPARAMS, ti.i32)
-            cell = self.solid[r]
-            pf = self._pos(cell)
-            _, k = sh.body_phi(par, self.table, n, pf)
-            if book != 0 and (self.mark[cell] & COVERED) != 0:
-                _, j_old = moments(self.lattice, self._g(f, iv, p, ph, cell))
-                self._book(par, refs, k, pf, j_old)
-            self._store(f, iv, p, ph, cell, equilibrium(self.lattice, 0.0, sh.wall_velocity(par, k, pf)))
+    @ti.func
+    def _append(self, which: ti.template(), cell):
+        idx = ti.atomic_add(self.count[which], 1)
+        if idx < self.capacity:
+            for a in ti.static(range(self.dim)):
+                self.lists[which, idx, a] = cell[a]
+        else:
+            self.count[3] = 1
 
     @ti.func
-    def _root(self, par: ti.template(), n, p0, c, f0, t1):
-        """Where phi crosses zero on p0 + t c, t in (0, t1], phi(p0) = f0 > 0 > phi(p0 + t1 c): Illinois
-        regula falsi, 4 iterations. Returns (t, the piece at the crossing)."""
-        a, fa, b = 0.0, f0, t1
-        fb, kb = sh.body_phi(par, self.table, n, [p0[d] + t1 * c[d] for d in ti.static(range(self.dim))])
-        side = 0
-        for _ in range(4):
+    def _listed(self, which: ti.template()):
+        return ti.min(self.count[which], self.capacity)
+
+    @ti.func
+    def _root(self, p0, c, f0, t1, f1):
+        """Where phi crosses zero on p0 + t c, t in (0, t1], from phi(p0) = f0 > 0 > phi(p0 + t1 c) = f1:
+        the secant of the two, then two steps of Illinois regula falsi on the body's phi (phi is smooth
+        on the scale of a cell, so the error is far below a cell). Returns (t, the piece there)."""
+        a, fa, b, fb = 0.0, f0, t1, f1
+        kb, side = -1, 0
+        for _ in range(2):
             t = (a * fb - b * fa) / (fb - fa)
-            ft, kt = sh.body_phi(par, self.table, n, [p0[d] + t * c[d] for d in ti.static(range(self.dim))])
+            ft, kt = self._body_phi([p0[d] + t * c[d] for d in ti.static(range(self.dim))])
             if ft < 0.0:
                 b, fb, kb = t, ft, kt
                 if side == -1:
@@ -343,101 +297,214 @@ class SharpBoundary:
                     fb *= 0.5
                 side = 1
         t = (a * fb - b * fa) / (fb - fa)
+        if kb < 0:  # every step landed outside: the piece at the far end
+            _, kb = self._body_phi([p0[d] + t1 * c[d] for d in ti.static(range(self.dim))])
         return t, kb
 
+    # ----------------------------------------------------------------------------------- kernels
     @ti.kernel
-    def _geometry(self, par: ti.types.ndarray(), n: ti.i32, gen: ti.i32):
-        """For every link of every band node: the fraction q where it crosses the skin (NO_HIT: it does
-        not) and hit = 2 piece + (the node behind, x - c_i, is fluid on the same side)."""
-        for r, i in ti.ndrange(self.count[0], (1, self.lattice.q)):
-            cell = self.band[r]
-            pf = self._pos(cell)
-            phi_x = self.phi[cell]
-            ci = ti.cast(self.c[i], ti.f32)
-            y = self._wrap(cell + self.c[i])
-            yf = self._pos(cell + self.c[i])
-            my = self.mark[y]
-            here = (my >> CODE_BITS) == gen
-            q, k = sh.NO_HIT, -1
-            if here and (my & SOLID) != 0:
-                q, k = self._root(par, n, pf, ci, phi_x, 1.0)
-            elif here and phi_x < THIN and self.phi[y] < THIN:
-                if sh.body_phi(par, self.table, n, [pf[a] + 0.5 * ci[a] for a in ti.static(range(self.dim))])[0] < 0.0:
-                    q, k = self._root(par, n, pf, ci, phi_x, 0.5)
-            for j in range(n):
-                if ti.cast(par[j, sh.P_KIND], ti.i32) == sh.PLATE:
-                    t = sh.plate_crossing(par, j, pf, yf)
-                    if t < q:
-                        q, k = t, j
-            if k < 0:  # no piece at the crossing (a point beyond every piece's box): no wall
-                q = sh.NO_HIT
-            second = 0
-            if q < 0.5:
-                z = self._wrap(cell - self.c[i])
-                mz = self.mark[z]
-                if not ((mz >> CODE_BITS) == gen and (mz & SOLID) != 0):
-                    if not self._crosses_plate(par, n, self._pos(cell - self.c[i]), pf):
-                        second = 1
-            self.q[r, i] = ti.max(q, 1.0e-4)
-            self.hit[r, i] = 2 * k + second
+    def _classify(self, gen: ti.i32, init: ti.i32):
+        """Step 1: classify the cells of the box, then list them (in cell order on the CPU)."""
+        for cell in ti.grouped(ti.ndrange(*[(self.box[a], self.box[3 + a])
+                                            for a in ti.static(range(self.dim))])):
+            p = self._pos(cell)
+            value, _ = self._body_phi(p)
+            old = self.mark[cell]
+            was_solid = (old >> CODE_BITS) == gen - 1 and (old & SOLID) != 0
+            code = 0
+            if value < 0.0:
+                code = SOLID
+                if not was_solid and init == 0:
+                    code |= COVERED
+            else:
+                if was_solid and init == 0:
+                    code |= UNCOVERED
+                if value < BAND_WIDTH:
+                    code |= BAND
+            near = 0
+            for k in range(self.n_pieces[None]):
+                if ti.cast(self.par[k, sh.P_KIND], ti.i32) == sh.PLATE and near == 0:
+                    near = sh.plate_side(self.par, k, p)
+            if near > 0 and value >= 0.0:
+                code |= BAND
+                prev = self.side[cell]
+                if init == 0 and (prev >> 2) == gen - 1 and (prev & 3) != 0 and (prev & 3) != near:
+                    code |= SWEPT
+            self.side[cell] = (gen << 2) | near
+            self.mark[cell] = (gen << CODE_BITS) | code
+            self.phi[cell] = value
+        for k in range(3):
+            self.count[k] = 0
+        ti.loop_config(serialize=self.serial)
+        for cell in ti.grouped(ti.ndrange(*[(self.box[a], self.box[3 + a])
+                                            for a in ti.static(range(self.dim))])):
+            code = self.mark[cell] & ((1 << CODE_BITS) - 1)
+            if code & SOLID:
+                self._append(1, cell)
+            elif code & BAND:
+                self._append(0, cell)
+            if code & (UNCOVERED | SWEPT):
+                self._append(2, cell)
 
     @ti.kernel
-    def _bounce(self, f: ti.template(), ip: ti.types.ndarray(), p: ti.i32, ph: ti.template(),
-                par: ti.types.ndarray(), refs: ti.types.ndarray()):
-        """The bounced populations (into `links`, written later by _write) and the momentum exchanged."""
-        for r in range(self.count[0]):
-            iv = self.st._local(ip, st.N_IPARAMS, ti.i32)
-            cell = self.band[r]
-            pos = [cell[a] for a in ti.static(range(self.dim))]
-            pf = self._pos(cell)
-            for i in ti.static(range(1, self.lattice.q)):
-                ci = ti.static(self.lattice.c[i].tolist())
-                wi = ti.static(float(self.lattice.w[i]))
-                self.links[r, i] = NO_LINK
-                q = self.q[r, i]
-                if q < 1.0:
-                    k, second = self.hit[r, i] // 2, self.hit[r, i] % 2
-                    xw = [pf[a] + q * ci[a] for a in ti.static(range(self.dim))]
-                    uw = sh.wall_velocity(par, k, xw)
-                    wall = ti.static(-6.0 * wi) * dot_c(self.lattice, i, uw)
-                    out = self.st._own_post(f, iv, p, ph, i, False, pos)[0]
-                    val = 0.0
-                    if q >= 0.5:
-                        back = self.st._own_post(f, iv, p, ph, ti.static(int(self.lattice.opposite[i])), False, pos)[0]
-                        val = (out + (2.0 * q - 1.0) * back + wall) / (2.0 * q)
-                    elif second == 1:
-                        z = self._wrap(cell - ti.Vector(ci, dt=ti.i32))
-                        behind = [z[a] for a in ti.static(range(self.dim))]
-                        val = 2.0 * q * out + (1.0 - 2.0 * q) * self.st._own_post(f, iv, p, ph, i, False,
-                                                                                 behind)[0] + wall
-                    else:  # no fluid node behind: plain bounce-back
-                        val = out + wall
-                    self.links[r, i] = val
-                    f_out, f_in = out + wi, val + wi
-                    force = [ti.static(float(ci[a])) * (f_out + f_in) - uw[a] * (f_out - f_in)
-                             for a in ti.static(range(self.dim))]
-                    self._book(par, refs, k, xw, force)
-
-    @ti.kernel
-    def _write(self, f: ti.template(), ip: ti.types.ndarray(), p: ti.i32, ph: ti.template()):
-        for r in range(self.count[0]):
-            iv = self.st._local(ip, st.N_IPARAMS, ti.i32)
-            cell = self.band[r]
-            for i in ti.static(range(1, self.lattice.q)):
+    def _boundary(self, f: ti.template(), p: ti.i32, ph: ti.template(), gen: ti.i32, book: ti.i32):
+        """Steps 2-5 (book = 0: only reset the solid nodes, nothing booked)."""
+        if book != 0:
+            for r in range(self._listed(2)):
+                self._refill(f, p, ph, gen, r)
+        for r in range(self._listed(1)):
+            self._reset(f, p, ph, book, r)
+        if book != 0:
+            for r, i in ti.ndrange(self._listed(0), (1, self.lattice.q)):
+                self._link(gen, r, i)
+            for r, i in ti.ndrange(self._listed(0), (1, self.lattice.q)):
+                self._bounce(f, p, ph, r, i)
+            for r, i in ti.ndrange(self._listed(0), (1, self.lattice.q)):
                 v = self.links[r, i]
                 if v < 0.5 * NO_LINK:
-                    opp = ti.static(int(self.lattice.opposite[i]))
-                    y = self._wrap(cell + ti.Vector(ti.static(self.lattice.c[i].tolist()), dt=ti.i32))
-                    pos = [y[a] for a in ti.static(range(self.dim))]
-                    self.st._write(f, iv, p, ti.static(self.st._slot(ph, opp)),
-                                   self.st._post_loc(iv, ph, opp, False, pos), v)
+                    y = self._wrap(self._cell(0, r) + self._c(i))
+                    self.st.store_at(f, self.ip, p, ph, self.st.opp_table[i], y, v)
+
+    @ti.func
+    def _refill(self, f: ti.template(), p, ph: ti.template(), gen, r):
+        """Step 2 for the r-th refilled node."""
+        cell = self._cell(2, r)
+        pf = self._pos(cell)
+        swept = (self.mark[cell] & SWEPT) != 0
+        _, k = self._body_phi(pf)
+        normal = ti.Vector.zero(ti.f32, self.dim)
+        if swept:
+            for j in range(self.n_pieces[None]):
+                if ti.cast(self.par[j, sh.P_KIND], ti.i32) == sh.PLATE and sh.plate_side(self.par, j, pf) > 0:
+                    k = j
+            sign = ti.select(sh.plate_side(self.par, k, pf) == 1, 1.0, -1.0)
+            normal[0], normal[1] = -sign * self.par[k, sh.P_SIN], sign * self.par[k, sh.P_COS]
+        else:
+            for a in ti.static(range(self.dim)):
+                e = ti.Vector.unit(self.dim, a, ti.i32)
+                normal[a] = self.phi[self._wrap(cell + e)] - self.phi[self._wrap(cell - e)]
+        best, best_dot = -1, -2.0
+        for j in range(1, self.lattice.q):
+            nb = self._wrap(cell + self._c(j))
+            nbf = self._pos(cell + self._c(j))
+            if self._fluid(nb, gen) and not self._crosses_plate(pf, nbf):
+                if self._body_phi(nbf)[0] >= 0.0:
+                    cj = ti.cast(self._c(j), ti.f32)
+                    along = normal.dot(cj) / cj.norm()
+                    if along > best_dot:
+                        best, best_dot = j, along
+        uw = ti.Vector(sh.wall_velocity(self.par, k, pf))
+        d_nb, u_nb = 0.0, ti.Vector.zero(ti.f32, self.dim)
+        nb = self._wrap(cell + self._c(ti.max(best, 0)))
+        if best >= 0:  # the neighbour's density and non-equilibrium part
+            d_nb, j_nb = self._moments(f, p, ph, nb)
+            u_nb = j_nb / (1.0 + d_nb)
+        j_new, j_old = ti.Vector.zero(ti.f32, self.dim), ti.Vector.zero(ti.f32, self.dim)
+        for i in range(self.lattice.q):
+            c = ti.cast(self._c(i), ti.f32)
+            g = self._eq(i, d_nb, uw)
+            if best >= 0:
+                g += self.st.post_at(f, self.ip, p, ph, i, nb) - self._eq(i, d_nb, u_nb)
+            j_old += c * self.st.post_at(f, self.ip, p, ph, i, cell)
+            j_new += c * g
+            self.st.store_at(f, self.ip, p, ph, i, cell, g)
+        if not swept:  # an uncovered node held no fluid
+            j_old *= 0.0
+        self._book(k, pf, j_old - j_new)
+
+    @ti.func
+    def _reset(self, f: ti.template(), p, ph: ti.template(), book, r):
+        """Step 3 for the r-th solid node (and the momentum of a covered one, step 5)."""
+        cell = self._cell(1, r)
+        pf = self._pos(cell)
+        _, k = self._body_phi(pf)
+        if book != 0 and (self.mark[cell] & COVERED) != 0:
+            _, j_old = self._moments(f, p, ph, cell)
+            self._book(k, pf, j_old)
+        uw = ti.Vector(sh.wall_velocity(self.par, k, pf))
+        for i in range(self.lattice.q):
+            self.st.store_at(f, self.ip, p, ph, i, cell, self._eq(i, 0.0, uw))
+
+    @ti.func
+    def _link(self, gen, r, i):
+        """Link i of the r-th band node: q where it crosses the skin (NO_HIT: it does not) and hit =
+        2 piece + (the node behind, x - c_i, is fluid on the same side)."""
+        cell = self._cell(0, r)
+        pf = self._pos(cell)
+        phi_x = self.phi[cell]
+        ci = ti.cast(self._c(i), ti.f32)
+        y = self._wrap(cell + self._c(i))
+        yf = self._pos(cell + self._c(i))
+        here = (self.mark[y] >> CODE_BITS) == gen
+        q, k = sh.NO_HIT, -1
+        if self._solid(y, gen):
+            q, k = self._root(pf, ci, phi_x, 1.0, self.phi[y])
+        elif here and phi_x + self.phi[y] < ci.norm():  # both ends fluid: a part thinner than the link?
+            mid = [pf[a] + 0.5 * ci[a] for a in ti.static(range(self.dim))]
+            f_mid, _ = self._body_phi(mid)
+            if f_mid < 0.0:
+                q, k = self._root(pf, ci, phi_x, 0.5, f_mid)
+        for j in range(self.n_pieces[None]):
+            if ti.cast(self.par[j, sh.P_KIND], ti.i32) == sh.PLATE:
+                t = sh.plate_crossing(self.par, j, pf, yf)
+                if t < q:
+                    q, k = t, j
+        if k < 0:  # no piece at the crossing (a point beyond every piece's box): no wall
+            q = sh.NO_HIT
+        second = 0
+        if q < 0.5:
+            z = self._wrap(cell - self._c(i))
+            if not self._solid(z, gen) and not self._crosses_plate(self._pos(cell - self._c(i)), pf):
+                second = 1
+        self.q[r, i] = ti.max(q, 1.0e-4)
+        self.hit[r, i] = 2 * k + second
+
+    @ti.func
+    def _bounce(self, f: ti.template(), p, ph: ti.template(), r, i):
+        """Steps 4 and 5 for link i of the r-th band node: the bounced population into `links` (written
+        after all are computed) and the momentum exchanged."""
+        self.links[r, i] = NO_LINK
+        q = self.q[r, i]
+        if q < 1.0:
+            cell = self._cell(0, r)
+            pf = self._pos(cell)
+            ci = ti.cast(self._c(i), ti.f32)
+            k, second = self.hit[r, i] // 2, self.hit[r, i] % 2
+            xw = [pf[a] + q * ci[a] for a in ti.static(range(self.dim))]
+            uw = ti.Vector(sh.wall_velocity(self.par, k, xw))
+            wall = -6.0 * self.w[i] * ci.dot(uw)
+            out = self.st.post_at(f, self.ip, p, ph, i, cell)
+            val = 0.0
+            if q >= 0.5:
+                back = self.st.post_at(f, self.ip, p, ph, self.st.opp_table[i], cell)
+                val = (out + (2.0 * q - 1.0) * back + wall) / (2.0 * q)
+            elif second == 1:
+                behind = self.st.post_at(f, self.ip, p, ph, i, self._wrap(cell - self._c(i)))
+                val = 2.0 * q * out + (1.0 - 2.0 * q) * behind + wall
+            else:  # no fluid node behind: plain bounce-back
+                val = out + wall
+            self.links[r, i] = val
+            self._book(k, xw, ci * (out + val) - uw * (out - val))
 
     @ti.kernel
-    def _solid_sums(self, f: ti.template(), ip: ti.types.ndarray(), p: ti.i32, ph: ti.template()):
+    def _shifted(self, field: ti.template(), off: ti.types.ndarray()):
+        for cell in ti.grouped(self._scratch):
+            src = cell
+            inside = True
+            for a in ti.static(range(self.dim)):
+                src[a] = cell[a] + off[a]
+                inside = inside and 0 <= src[a] and src[a] < ti.static(self.solver.shape[a])
+            self._scratch[cell] = field[src] if inside else 0
+        for cell in ti.grouped(field):
+            field[cell] = self._scratch[cell]
+
+    @ti.kernel
+    def _solid_sums(self, f: ti.template(), p: ti.i32, ph: ti.template()):
+        for a in range(1 + self.dim):
+            self.sums[a] = 0.0
         ti.loop_config(serialize=self.serial)
-        for r in range(self.count[1]):
-            iv = self.st._local(ip, st.N_IPARAMS, ti.i32)
-            drho, j = moments(self.lattice, self._g(f, iv, p, ph, self.solid[r]))
+        for r in range(self._listed(1)):
+            drho, j = self._moments(f, p, ph, self._cell(1, r))
             self.sums[0] += ti.cast(1.0 + drho, ti.f64)
             for a in ti.static(range(self.dim)):
                 self.sums[1 + a] += ti.cast(j[a], ti.f64)

@@ -175,6 +175,11 @@ class Stepper:
         self.L = lanes
         self.lane_ids = list(range(lanes))
         self.cint = lattice.c.tolist()  # velocities as Python ints, for compile-time use
+        # the same as tables, for directions known only at run time (post_at, store_at)
+        self.c_table = ti.field(ti.i32, (lat.q, lat.dim))
+        self.c_table.from_numpy(lat.c.astype(np.int32))
+        self.opp_table = ti.field(ti.i32, lat.q)
+        self.opp_table.from_numpy(lat.opposite.astype(np.int32))
         self.collision = collision
         self.les = les
         self.faces = faces
@@ -335,6 +340,33 @@ class Stepper:
         """Post-collision population k of the cell(s) pos themselves (for the wall rules)."""
         return self._read(f, ip, p, ti.static(self._slot(ph, k)), vec, ti.static(self._post_cx(ph, k)),
                           self._post_loc(ip, ph, k, vec, pos))
+
+    @ti.func
+    def _post_dyn(self, ip: ti.template(), ph: ti.template(), k, pos):
+        """(slot, location) of post_k of the cell at natural coordinates pos for a direction k known only
+        at run time (point mode): `_slot` and `_post_loc` with k read from the velocity tables."""
+        slot = k
+        loc = ti.Vector([pos[a] for a in ti.static(range(self.dim))], dt=ti.i32)
+        if ti.static(self.inplace and ph == SWAPPED):
+            slot = self.opp_table[k]
+        if ti.static(self.inplace and ph == STREAMED):
+            for a in ti.static(range(self.dim)):
+                loc[a] = self._wrap(ip, pos[a] + self.c_table[k, a], a, a == 0)
+        return slot, loc
+
+    @ti.func
+    def post_at(self, f: ti.template(), ip: ti.template(), p, ph: ti.template(), k, pos):
+        """Post-collision population k (run-time index) of the cell pos (natural coordinates, point mode)."""
+        slot, loc = self._post_dyn(ip, ph, k, pos)
+        nb, xs = ip[I_NB], loc[0]
+        return f[p, slot, self._fidx(ip, xs % nb, [loc[a] for a in ti.static(range(1, self.dim))])][xs // nb]
+
+    @ti.func
+    def store_at(self, f: ti.template(), ip: ti.template(), p, ph: ti.template(), k, pos, v):
+        """Overwrite post_k (run-time index) of the cell pos with the scalar v (see post_at)."""
+        slot, loc = self._post_dyn(ip, ph, k, pos)
+        nb, xs = ip[I_NB], loc[0]
+        f[p, slot, self._fidx(ip, xs % nb, [loc[a] for a in ti.static(range(1, self.dim))])][xs // nb] = v
 
     @ti.func
     def _pull(self, f: ti.template(), wall: ti.template(), ip: ti.template(), p, ph: ti.template(),

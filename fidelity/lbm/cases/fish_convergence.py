@@ -1,16 +1,19 @@
 """Does the fish's C-start converge with the near-body cell size? (issue 13; SI units, world frame.)
 
-Three fixed controllers in the env (`sim="lbm"`, seed 0, heading 0, 1 s episodes): the calibrated baseline
-C-start towards 60° and 150°, and the bang-bang C-start of fish_momentum (every joint +60° for 0.2 s, −60°
-for 0.2 s, then straight; goal 60°), each at every preset of `presets` (comma-separated names of
-physics.RESOLUTIONS). Per run: the final heading change, the centre of mass's displacement along the goal
-(BL), its peak speed (BL/s) and its peak acceleration along the goal (BL/s², from the control-step
+Fixed controllers in the env (`sim="lbm"`, seed 0, heading 0, 1 s episodes): the calibrated baseline
+C-start towards 60° and 150°, the bang-bang C-start of fish_momentum (every joint +60° for 0.2 s, −60°
+for 0.2 s, then straight; goal 60°), and `openloop60`: the joint commands the baseline gave towards 60°
+in MuJoCo (seed 0; `OPEN_LOOP`, committed, `record_open_loop` rewrites it), replayed, so that the
+kinematics are the same at every spacing and only the fluid differs (closed loop, the controller steers
+back what the fluid changed). Each runs at every preset of `presets` (comma-separated names of
+physics.RESOLUTIONS) with each body boundary of `bodies` ("ib", "sharp": LBMConfig.body). Per run:
+the final heading change, the centre of mass's displacement along the goal (BL), its peak speed (BL/s) and its peak acceleration along the goal (BL/s², from the control-step
 velocities). Rows:
 - every refined preset against the uniform preset of the same near-body spacing, when both ran (the
   hierarchy must reproduce the uniform grid): displacement and peak speed within 10 %, heading within 3°;
 - `default` against the run of the finest near-body spacing (the convergence criterion of issue 13), with
   the same tolerances.
-Each episode's history is written to out/fish_convergence_<preset>_<controller>_r<retraction>.csv.
+Each episode's history is written to out/fish_convergence_<body>_<preset>_<controller>_r<retraction>.csv.
 """
 
 from __future__ import annotations
@@ -35,7 +38,34 @@ def bang_bang(step: int) -> np.ndarray:
     return np.full(5, 1.0 if t < 0.2 else -1.0 if t < 0.4 else 0.0, np.float32)
 
 
-CONTROLLERS = {"baseline60": 60.0, "baseline150": 150.0, "bangbang": 60.0}  # goal direction, deg
+CONTROLLERS = {"baseline60": 60.0, "baseline150": 150.0, "bangbang": 60.0, "openloop60": 60.0}  # goal, deg
+OPEN_LOOP = Path(__file__).with_name("baseline60_mujoco_actions.csv")
+
+
+def record_open_loop(path: Path = OPEN_LOOP) -> np.ndarray:
+    """Record the baseline's actions towards 60 deg in the MuJoCo fidelity (seed 0, heading 0; the env's
+    default fluid), write them to `path` (one row per control step, 5 values in [-1, 1]) and return them."""
+    import training  # noqa: F401  (registers the env)
+    from models.baseline import BaselineController
+
+    env = gymnasium.make("FishFastStart-v0", sim="mujoco")
+    obs, _ = env.reset(seed=0, options={"heading": 0.0, "escape_direction": math.radians(60.0)})
+    policy, actions, done = BaselineController.for_env(env), [], False
+    while not done:
+        actions.append(policy.predict(obs)[0])
+        obs, _, terminated, truncated, _ = env.step(actions[-1])
+        done = terminated or truncated
+    env.close()
+    actions = np.array(actions, dtype=np.float64)
+    np.savetxt(path, actions, fmt="%.9f", delimiter=",",
+               header="baseline C-start towards 60 deg in MuJoCo (seed 0, heading 0): actions per "
+                      "control step")
+    return actions
+
+
+def open_loop_actions() -> np.ndarray:
+    """The committed open-loop commands (control steps, 5)."""
+    return np.loadtxt(OPEN_LOOP, delimiter=",", ndmin=2)
 
 
 def episode(preset: str, controller: str, lattice: str = "D3Q19", **options) -> dict[str, np.ndarray]:
@@ -48,9 +78,13 @@ def episode(preset: str, controller: str, lattice: str = "D3Q19", **options) -> 
     env = gymnasium.make("FishFastStart-v0", sim="lbm", resolution=preset, lattice=lattice, **options)
     obs, _ = env.reset(seed=0, options={"heading": 0.0, "escape_direction": goal})
     policy = BaselineController.for_env(env) if controller.startswith("baseline") else None
+    replay = open_loop_actions() if controller == "openloop60" else None
     states, done, step = [env.unwrapped.state], False, 0
     while not done:
-        action = policy.predict(obs)[0] if policy else bang_bang(step)
+        if replay is not None:
+            action = replay[step].astype(np.float32)
+        else:
+            action = policy.predict(obs)[0] if policy else bang_bang(step)
         obs, _, terminated, truncated, _ = env.step(action)
         states.append(env.unwrapped.state)
         done, step = terminated or truncated, step + 1
@@ -85,34 +119,38 @@ def _agreement(name: str, got: dict, ref: dict) -> list[dict]:
 
 @register("fish_convergence")
 def convergence(quick: bool, out: Path, presets: str = "fine,refined,refined2", default: str = "refined",
-                controllers: str = "baseline60,baseline150,bangbang", lattice: str = "D3Q19",
-                retraction: float = 0.0) -> list[dict]:
-    """Rows of the module doc; quick: the baseline at 60 deg only, D2Q9, presets fine and refined.
-    `retraction`: the fish markers' retraction in near-body cells (LBMConfig.retraction)."""
+                controllers: str = "openloop60,baseline60,baseline150,bangbang", lattice: str = "D3Q19",
+                retraction: float = 0.0, bodies: str = "ib,sharp", nu: float = 1.0e-6) -> list[dict]:
+    """Rows of the module doc for each body boundary; quick: the open-loop commands only, D2Q9, presets
+    fine and refined. `retraction`: the fish markers' retraction in near-body cells (LBMConfig.retraction,
+    immersed boundary only); `nu`: the fluid's kinematic viscosity (m^2/s)."""
     if quick:
-        presets, controllers, lattice = "fine,refined", "baseline60", "D2Q9"
+        presets, controllers, lattice = "fine,refined", "openloop60", "D2Q9"
     names, ctrls = presets.split(","), controllers.split(",")
     spacing = {n: make_config(n).near_body_dx for n in names}
     levels = {n: make_config(n).levels for n in names}
-    results = {}
-    for ctrl in ctrls:
-        for name in names:
-            h = episode(name, ctrl, lattice, retraction=retraction)
-            write_history(Path(out) / f"fish_convergence_{name}_{ctrl}_r{retraction:g}.csv",
-                          {"t_s": h["t"], "x_m": h["com"][:, 0], "y_m": h["com"][:, 1],
-                           "vx_m_s": h["com_vel"][:, 0], "vy_m_s": h["com_vel"][:, 1],
-                           "heading_rad": h["heading"]})
-            results[name, ctrl] = metrics(h, CONTROLLERS[ctrl])
-    rows = []
     finest = min(names, key=lambda n: (spacing[n], -levels[n]))
-    for ctrl in ctrls:
-        for name in names:
-            uniform = [u for u in names if levels[u] == 1 and math.isclose(spacing[u], spacing[name])]
-            if levels[name] > 1 and uniform:
-                rows += _agreement(f"{lattice} {ctrl}, {name} vs uniform {uniform[0]} (near-body "
-                                   f"{spacing[name]:g} m)", results[name, ctrl], results[uniform[0], ctrl])
-            if name == default and default != finest:
-                rows += _agreement(f"{lattice} {ctrl}, default {name} ({spacing[name]:g} m) vs finest "
-                                   f"{finest} ({spacing[finest]:g} m)", results[name, ctrl],
-                                   results[finest, ctrl])
+    rows = []
+    for body in bodies.split(","):
+        results = {}
+        for ctrl in ctrls:
+            for name in names:
+                h = episode(name, ctrl, lattice, retraction=retraction, body=body, nu=nu)
+                write_history(Path(out) / f"fish_convergence_{body}_{name}_{ctrl}_r{retraction:g}.csv",
+                              {"t_s": h["t"], "x_m": h["com"][:, 0], "y_m": h["com"][:, 1],
+                               "vx_m_s": h["com_vel"][:, 0], "vy_m_s": h["com_vel"][:, 1],
+                               "heading_rad": h["heading"]})
+                results[name, ctrl] = metrics(h, CONTROLLERS[ctrl])
+        tag = f"{lattice} {body}" + ("" if nu == 1.0e-6 else f" nu={nu:g}")
+        for ctrl in ctrls:
+            for name in names:
+                uniform = [u for u in names if levels[u] == 1 and math.isclose(spacing[u], spacing[name])]
+                if levels[name] > 1 and uniform:
+                    rows += _agreement(f"{tag} {ctrl}, {name} vs uniform {uniform[0]} (near-body "
+                                       f"{spacing[name]:g} m)", results[name, ctrl],
+                                       results[uniform[0], ctrl])
+                if name == default and default != finest:
+                    rows += _agreement(f"{tag} {ctrl}, default {name} ({spacing[name]:g} m) vs finest "
+                                       f"{finest} ({spacing[finest]:g} m)", results[name, ctrl],
+                                       results[finest, ctrl])
     return rows

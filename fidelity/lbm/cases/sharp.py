@@ -1,0 +1,218 @@
+"""Validation of the sharp (link-wise) body boundary, sharp.py, against analytic and benchmark numbers.
+
+Lattice units inside; SI where a benchmark is in SI (Schäfer–Turek). Cases:
+- `sharp_channel`: plane channel (D2Q9, periodic in x) between walls at off-grid positions, the bottom wall
+  q = 0.3 below the first fluid node (the q < 1/2 branch), the top one q = 0.7 above the last (q >= 1/2).
+  Couette (top wall moving) is linear, which the scheme represents exactly; Poiseuille (body force, walls
+  at rest) must converge at second order in H. A zero-thickness plate spanning the channel must block it:
+  the flux through it against the open channel's.
+- `sharp_cylinder`: Schäfer–Turek 2D-1 (cylinder.py's channel, the cylinder a sharp circle) at 10 and 20
+  cells per D, against C_D = 5.5795, beside the immersed boundary at the same cells.
+- `sharp_towed`: Galilean invariance of the moving boundary (links, refill, covered nodes): the C_D of a
+  cylinder towed through fluid at rest against that of the fixed cylinder in a uniform stream, Re = 20.
+"""
+
+from __future__ import annotations
+
+import math
+from pathlib import Path
+
+import numpy as np
+
+from fidelity.lbm import boundary as bc
+from fidelity.lbm import shapes as sh
+from fidelity.lbm.cases import register, row
+from fidelity.lbm.cases.cylinder import NU, REFERENCE, XC, YC, D, _channel_setup
+from fidelity.lbm.cases.cylinder import measure as ib_measure
+from fidelity.lbm.cases.ib_flow import tail_mean, write_history
+from fidelity.lbm.sharp import SharpBoundary
+from fidelity.lbm.solver import LBMSolver
+
+CHANNEL_NU = 0.1  # lattice viscosity of the channel flows
+# sharp_cylinder: the tolerance of C_D at 10 and 20 cells per D is the immersed boundary's measured error
+# there in full runs (cylinder.py: +4.5 % and +1.4 %), the issue's "closer than the immersed boundary";
+# the quick run (3.5 s) adds the channel's acoustic ringing: at 10 cells/D the sharp circle's C_D was
+# +3.82 % at 3.5 s and +3.00 % at 8 s (20 cells/D: +1.45 % and +0.66 %), so 1 % is allowed for it
+TOLERANCE, QUICK_RINGING = {10: 0.045, 20: 0.014}, 0.01
+Q_BOTTOM = 0.3  # the bottom wall lies this far below the first fluid node (cells)
+
+
+def channel(h: int, u_top: float = 0.0, force: float = 0.0, plate: bool = False,
+            steps: int | None = None) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    """Steady flow between sharp walls H = h cells apart (module doc), 16 cells long; returns the node
+    heights y, the x-mean velocity profile u(y), the exact profile (nan outside the walls) and the x
+    force per step on each wall (bottom, top). `plate`: a plate across the channel at x = 8.3."""
+    ny, length = h + 6, 16
+    bottom = 2.0 - Q_BOTTOM
+    top = bottom + h
+    solver = LBMSolver((length, ny), lattice="D2Q9", nu=CHANNEL_NU, collision="regularized", smagorinsky=None,
+                       body_force=(force, 0.0))
+    solver.force_box = None
+    extent = 2.0 * length
+    pieces = [sh.halfspace((0.5 * length, bottom), 0.0, extent, part=0),
+              sh.halfspace((0.5 * length, top), math.pi, extent, part=1, velocity=(u_top, 0.0))]
+    for piece in pieces:  # the walls reach past the grid's rows beyond them, not past its faces
+        piece[sh.P_LO + 1], piece[sh.P_HI + 1] = max(piece[sh.P_LO + 1], 1), min(piece[sh.P_HI + 1], ny - 1)
+    if plate:  # across the channel, normal along x, from wall to wall
+        # local x along +y from just below the bottom wall; s = s0 - x runs from h + 2 down to 0
+        pieces.append(sh.plate((8.3, bottom - 1.0), 0.5 * math.pi, 0.0, h + 2.0, 0.0, 0.0, s0=h + 2.0,
+                               part=0))
+    pieces = np.stack(pieces)
+    body = SharpBoundary(solver, 2)
+    body.initialize(pieces)
+    steps = steps or int(3 * h * h / CHANNEL_NU)
+    refs = np.zeros((2, 3))
+    for k in range(steps):
+        if k == steps - 100:
+            body.take_impulse()
+        body.apply(pieces, refs)
+        solver.step()
+    wall_force = body.take_impulse()[:, 0] / 100
+    y = np.arange(ny, dtype=float)
+    u = solver.velocity()[:, :, 0].mean(axis=0)
+    exact = u_top * (y - bottom) / h + force / (2 * CHANNEL_NU) * (y - bottom) * (top - y)
+    exact[(y <= bottom) | (y >= top)] = np.nan
+    return y, u, exact, wall_force
+
+
+def profile_error(u: np.ndarray, exact: np.ndarray) -> float:
+    fluid = np.isfinite(exact)
+    return float(np.sqrt(np.sum((u - exact)[fluid] ** 2) / np.sum(exact[fluid] ** 2)))
+
+
+@register("sharp_channel")
+def sharp_channel(quick: bool, out: Path, u_max: float = 0.02) -> list[dict]:
+    """Couette exactness and its wall stress, Poiseuille's order of convergence (quick: H = 8, 16; full:
+    8, 16, 32), and the flux through a plate across the channel."""
+    rows = []
+    h = 8
+    _, u, exact, wall = channel(h, u_top=u_max)
+    rows.append(row("sharp_channel", f"Couette L2 profile error, H={h}, walls at q = {Q_BOTTOM:g} / "
+                    f"{1 - Q_BOTTOM:g}", 0.0, profile_error(u, exact), tol=1e-4,
+                    note="a linear profile is exact for linear interpolated bounce-back"))
+    stress = CHANNEL_NU * u_max / h * 16  # rho nu du/dy over the wall's 16 cells
+    rows.append(row("sharp_channel", f"Couette x force on the wall at rest by momentum exchange, H={h}",
+                    stress, float(wall[0]), tol=0.02, note=f"moving wall: {wall[1]:.5g}"))
+    sizes = (8, 16) if quick else (8, 16, 32)
+    errors = []
+    for h in sizes:
+        _, u, exact, _ = channel(h, force=8 * CHANNEL_NU * u_max / h**2)
+        errors.append(profile_error(u, exact))
+    order = math.log(errors[-2] / errors[-1], sizes[-1] / sizes[-2])
+    trend = ", ".join(f"H={h}: {e:.3g}" for h, e in zip(sizes, errors, strict=True))
+    rows.append(row("sharp_channel", f"Poiseuille order of convergence, H={sizes[-2]}-{sizes[-1]}", 2.0,
+                    order, passed=order >= 1.8, note=f"L2 profile errors {trend}; pass: order >= 1.8"))
+    h = 8
+    force = 8 * CHANNEL_NU * u_max / h**2
+    _, u_open, _, _ = channel(h, force=force)
+    _, u_plate, _, _ = channel(h, force=force, plate=True)
+    ratio = float(np.nansum(u_plate[2:2 + h]) / np.nansum(u_open[2:2 + h]))
+    rows.append(row("sharp_channel", f"flux through a plate across the channel / open channel's, H={h}", 0.0,
+                    abs(ratio), tol=0.01, note="zero-thickness plate, both sides fluid"))
+    return rows
+
+
+# ------------------------------------------------------------------------------------- cylinder
+def cylinder_cd(resolution: int, duration: float, out: Path, u_lattice: float = 0.04,
+                ramp: float = 2.0) -> float:
+    """Schäfer–Turek 2D-1 C_D with the cylinder a sharp circle (cylinder.py's channel and ramp: its wall
+    velocity goes from the inflow's at the centre to rest over `ramp` s); mean of the last 20 %."""
+    units, shape, faces, profile = _channel_setup(resolution, 20, u_lattice)
+    solver = LBMSolver(shape, lattice="D2Q9", nu=units.nu_lattice, collision="regularized", smagorinsky=None,
+                       boundaries=faces)
+    solver.set_wall_velocity("x-", profile)
+    solver.initialize(1.0, np.broadcast_to(profile, shape + (2,)))
+    solver.force_box = None
+    centre = (XC / units.dx - 0.5, YC / units.dx - 0.5)
+    start = profile[int(round(centre[1])), 0]
+    body = SharpBoundary(solver, 1)
+    body.initialize(sh.sphere(centre, resolution / 2, velocity=(start, 0.0))[None])
+    scale = 0.5 * units.velocity_to_lattice(20 * NU / D) ** 2 * resolution
+    steps, ramp_steps, every = units.steps(duration), units.steps(ramp), 20
+    refs = np.array([[centre[0], centre[1], 0.0]])
+    t, cd = [], []
+    for n in range(steps):
+        r = np.sin(0.5 * np.pi * min(1.0, n / ramp_steps)) ** 2
+        body.apply(sh.sphere(centre, resolution / 2, velocity=((1.0 - r) * start, 0.0))[None], refs)
+        solver.step()
+        if (n + 1) % every == 0:
+            t.append((n + 1) * units.dt)
+            cd.append(body.take_impulse()[0, :2] / every / scale)
+    coeff = np.array(cd)
+    write_history(Path(out) / f"sharp_cylinder_re20_n{resolution}.csv",
+                  {"t_s": np.array(t), "C_D": coeff[:, 0], "C_L": coeff[:, 1]})
+    return float(tail_mean(coeff, 0.2)[0])
+
+
+@register("sharp_cylinder")
+def sharp_cylinder(quick: bool, out: Path, duration: float | None = None) -> list[dict]:
+    """Schäfer–Turek 2D-1 C_D, sharp against immersed boundary, at 10 (quick: only) and 20 cells per D."""
+    duration = duration or (3.5 if quick else 8.0)
+    ref = REFERENCE[20]["C_D"][0]
+    rows = []
+    for n in (10,) if quick else (10, 20):
+        sharp = cylinder_cd(n, duration, out)
+        if quick:  # against the immersed boundary's full-run error at these cells (TOLERANCE)
+            rows.append(row("sharp_cylinder", f"C_D Re=20, {n} cells/D, sharp circle ({duration:g} s)", ref,
+                            sharp, tol=TOLERANCE[n] + QUICK_RINGING,
+                            note=f"pass: within the immersed boundary's full-run error {TOLERANCE[n]:.1%} "
+                                 f"plus {QUICK_RINGING:.1%} for the quick run's acoustic ringing"))
+            continue
+        ib = ib_measure(n, 20, duration, out)["C_D"]
+        note = f"immersed boundary at the same cells {ib:.5g} ({(ib - ref) / ref:+.2%}); {duration:g} s"
+        rows.append(row("sharp_cylinder", f"C_D Re=20, {n} cells/D, sharp circle ({duration:g} s)", ref,
+                        sharp, tol=TOLERANCE[n], note=note))
+        rows.append(row("sharp_cylinder", f"|C_D error| sharp / immersed boundary, {n} cells/D", 0.0,
+                        abs(sharp - ref) / abs(ib - ref), passed=abs(sharp - ref) < abs(ib - ref), note=note))
+    return rows
+
+
+# ------------------------------------------------------------------------------------- towed
+def towed_cd(moving: bool, resolution: int = 10, re: float = 20.0, travel: float = 30.0,
+             u_lattice: float = 0.04) -> tuple[float, np.ndarray]:
+    """C_D (mean over the last fifth) of a cylinder of `resolution` cells per D at Reynolds number `re`
+    after `travel` diameters of relative motion: towed at -u_lattice through fluid at rest (moving), or
+    fixed in a stream of u_lattice from far-field faces; returns (C_D, its history)."""
+    d = float(resolution)
+    nu = u_lattice * d / re
+    length = int(8 * math.ceil((travel + 12) * d / 8)) if moving else int(8 * math.ceil(24 * d / 8))
+    shape = (length, int(12 * d))
+    ambient = (0.0, 0.0) if moving else (u_lattice, 0.0)
+    faces = {k: bc.Face("far_field", sponge=int(d)) for k in ("x-", "x+", "y-", "y+")}
+    solver = LBMSolver(shape, lattice="D2Q9", nu=nu, collision="regularized", smagorinsky=None,
+                       boundaries=bc.Boundaries(faces=faces, ambient_u=ambient))
+    vel = np.zeros(shape + (2,))
+    vel[..., 0] = ambient[0]
+    solver.initialize(1.0, vel)
+    solver.force_box = None
+    x0 = (length - 4 * d) if moving else 6 * d
+    y0 = 0.5 * (shape[1] - 1)
+    body = SharpBoundary(solver, 1)
+    speed = -u_lattice if moving else 0.0
+    body.initialize(sh.sphere((x0, y0), 0.5 * d)[None])
+    steps = int(travel * d / u_lattice)
+    scale = 0.5 * u_lattice**2 * d
+    cd = []
+    for n in range(steps):
+        x = x0 + speed * (n + 0.5)
+        body.apply(sh.sphere((x, y0), 0.5 * d, velocity=(speed, 0.0))[None], np.array([[x, y0, 0.0]]))
+        solver.step()
+        if (n + 1) % 50 == 0:
+            cd.append(body.take_impulse()[0, 0] / 50 / scale)
+    cd = np.array(cd)  # the drag along +x: against the towed body's motion, with the fixed one's stream
+    return float(tail_mean(cd, 0.2)), cd
+
+
+@register("sharp_towed")
+def sharp_towed(quick: bool, out: Path, resolution: int | None = None,
+                travel: float | None = None) -> list[dict]:
+    """Towed against fixed cylinder at Re = 20 (quick: 8 cells per D, 20 D of travel; full: 16, 30 D)."""
+    n = int(resolution or (8 if quick else 16))
+    travel = float(travel or (20.0 if quick else 30.0))
+    towed, h_towed = towed_cd(True, n, travel=travel)
+    fixed, h_fixed = towed_cd(False, n, travel=travel)
+    write_history(Path(out) / f"sharp_towed_n{n}.csv",
+                  {"travel_D": np.arange(1, len(h_towed) + 1) * 50 * 0.04 / n, "C_D_towed": h_towed,
+                   "C_D_fixed": h_fixed})
+    return [row("sharp_towed", f"C_D towed / fixed cylinder, Re=20, {n} cells/D, {travel:g} D", fixed, towed,
+                tol=0.02, note=f"fixed {fixed:.4g}, towed {towed:.4g}; far-field box 12 D wide")]

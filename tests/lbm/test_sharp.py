@@ -1,0 +1,83 @@
+"""The sharp (link-wise) body boundary: its quick validation cases, determinism, mass, and bad input."""
+
+import numpy as np
+import pytest
+
+from fidelity.lbm import runtime
+from fidelity.lbm import shapes as sh
+from fidelity.lbm.boundary import Boundaries
+from fidelity.lbm.cases import load_all
+from fidelity.lbm.sharp import SharpBoundary, SharpBoundaryError
+from fidelity.lbm.solver import LBMSolver
+
+runtime.init("cpu")
+CASES = load_all()
+
+
+@pytest.mark.parametrize("name", ["sharp_channel", "sharp_cylinder", "sharp_towed"])
+def test_quick_case_passes(name, tmp_path):
+    rows = CASES[name](quick=True, out=tmp_path)
+    assert rows
+    for r in rows:
+        assert r["passed"], f"{r['quantity']}: measured {r['measured']:.6g}, reference {r['reference']:.6g}"
+
+
+def moving_cylinder(steps: int = 300, speed: float = 0.05):
+    """A cylinder of radius 4.3 cells crossing a closed periodic 64 x 32 box at `speed` cells per step;
+    returns the impulse history (steps, 2) and the fluid's mean density (its mass, the total less the solid
+    nodes', over its cells) per step."""
+    solver = LBMSolver((64, 32), lattice="D2Q9", nu=0.02, smagorinsky=None)
+    solver.force_box = None
+    body = SharpBoundary(solver, 1)
+    x0, y0 = 20.0, 15.5
+    body.initialize(sh.sphere((x0, y0), 4.3)[None])
+    impulse, mass = [], []
+    for n in range(steps):
+        x = x0 + speed * (n + 0.5)
+        body.apply(sh.sphere((x, y0), 4.3, velocity=(speed, 0.0))[None], np.array([[x, y0]]))
+        solver.step()
+        impulse.append(body.take_impulse()[0, :2])
+        solid_mass, _ = body.solid_mass_momentum()
+        mass.append((solver.total_mass() - solid_mass) / (64 * 32 - body.counts[1]))
+    return np.array(impulse), np.array(mass)
+
+
+def test_moving_body_is_deterministic_and_keeps_the_fluid_mass():
+    first, mass = moving_cylinder()
+    second, _ = moving_cylinder()
+    assert np.array_equal(first, second)  # fixed-point sums: no order dependence
+    drift = np.abs(mass / mass[0] - 1).max()
+    assert drift <= 1e-3, f"fluid density drift {drift:.2e} while the body crossed 15 cells"
+    assert first[-50:, 0].mean() < 0  # the fluid drags the body back
+
+
+def test_body_at_a_grid_face_is_refused_but_wraps_on_periodic_axes():
+    periodic = SharpBoundary(LBMSolver((32, 32), lattice="D2Q9", nu=0.02, smagorinsky=None), 1)
+    periodic.initialize(sh.sphere((16.0, 1.0), 4.0)[None])  # wraps across y = 0
+    walls = Boundaries(faces={"y-": "bounce_back", "y+": "bounce_back"})
+    solver = LBMSolver((32, 32), lattice="D2Q9", nu=0.02, smagorinsky=None, boundaries=walls)
+    walled = SharpBoundary(solver, 1)
+    with pytest.raises(SharpBoundaryError, match="reach the grid's faces"):
+        walled.initialize(sh.sphere((16.0, 2.0), 4.0)[None])
+
+
+def test_unknown_body_option_is_refused():
+    from fidelity.lbm.physics import make_config
+
+    with pytest.raises(ValueError, match="unknown body boundary 'solid'"):
+        make_config("cpu", body="solid")
+
+
+def test_fish_with_the_sharp_body_swims_in_2d():
+    from fidelity.lbm.physics import LBMFishPhysics
+
+    fish = LBMFishPhysics("cpu", lattice="D2Q9", body="sharp")
+    fish.reset(seed=0)
+    start = fish.state()
+    for _ in range(10):  # 0.2 s of a C-start bend
+        state = fish.step(np.full(5, np.radians(60.0)))
+    band, solid, _ = fish.sharp.counts
+    assert band > 50 and solid > 10  # the fish's section at dx = 0.02 m: 3.5 cells wide
+    assert np.isfinite(fish.fluid_wrench).all() and np.abs(fish.fluid_wrench[:, :2]).max() > 0.01
+    assert abs(state.heading - start.heading) > np.radians(5)  # the bend turns the head
+    assert fish.interior_momentum() == pytest.approx(np.zeros(3))  # no fluid inside a sharp skin

@@ -1,15 +1,17 @@
 """Wall time per physical second of the coupled LBM fish env, per resolution preset, with a breakdown.
 
-    python bench/lbm_env_speed.py                    # presets cpu, fine and refined, 3-D (D3Q19)
+    python bench/lbm_env_speed.py                    # cpu, fine and refined, 3-D, both body boundaries
+    python bench/lbm_env_speed.py --preset refined --body sharp
     python bench/lbm_env_speed.py --preset cpu --lattice D2Q9
     python bench/lbm_env_speed.py --preset gpu       # on a CUDA machine (Taichi arch "auto")
-    python bench/lbm_env_speed.py --json             # last line: {"cpu": {"wall_per_physical_s": ...}, ...}
+    python bench/lbm_env_speed.py --json             # last line: {"cpu:ib": {"wall_per_physical_s": ..}, ..}
 
 Each preset: build the env, run one warm-up control step, a divergence check and a window shift (JIT
 compile, offline cache), then time `--episodes` 1 s episodes (50 control steps each, default 3) of seeded
 uniformly random actions and report the median episode and the range (the shared VM's speed drifts by
 tens of per cent). The breakdown (wall s per physical s) comes from the fidelity's own clocks: "lbm" (force
-copy, stream/collide steps), "ib" (marker update, moments, immersed boundary forcing, force readout),
+copy, stream/collide steps), "ib" (the body boundary: for `--body ib` marker update, moments, immersed
+boundary forcing, force readout; for `--body sharp` classification, refill, links, momentum exchange),
 "mujoco" (mj_forward, mj_step), "python" (surface pose, window, wrenches and the rest of the coupling);
 "env" is what the env and task add on top. "levels" splits the fluid's own clock (refine.py): each grid
 level's stream/collide steps and "interface" (the transfers between levels and the window moves).
@@ -59,8 +61,8 @@ def cell_updates(physics) -> int:
     return sum(int(np.prod(lv.solver.shape)) * 2**k * physics.substeps for k, lv in enumerate(levels))
 
 
-def measure(preset: str, lattice: str, episodes: int = 3, seed: int = 0) -> dict:
-    env = gymnasium.make("FishFastStart-v0", sim="lbm", resolution=preset, lattice=lattice)
+def measure(preset: str, lattice: str, body: str = "ib", episodes: int = 3, seed: int = 0) -> dict:
+    env = gymnasium.make("FishFastStart-v0", sim="lbm", resolution=preset, lattice=lattice, body=body)
     physics = env.unwrapped.physics
     rng = np.random.default_rng(seed)
     env.reset(seed=seed)
@@ -77,8 +79,10 @@ def measure(preset: str, lattice: str, episodes: int = 3, seed: int = 0) -> dict
                near_body_dx_m=physics.near_units.dx,
                grids=[list(lv.solver.shape) for lv in physics.fluid.levels],
                cells=sum(int(np.prod(lv.solver.shape)) for lv in physics.fluid.levels),
-               cell_updates_per_physics_step=cell_updates(physics), markers=physics.ib.n,
-               lbm_substeps=physics.substeps)
+               cell_updates_per_physics_step=cell_updates(physics), body=body,
+               markers=physics.ib.n if physics.ib is not None else 0,
+               sharp_cells=dict(zip(("band", "solid", "refilled"), physics.sharp.counts, strict=True))
+               if physics.sharp is not None else {}, lbm_substeps=physics.substeps)
     env.close()
     return out
 
@@ -89,6 +93,8 @@ def main(argv=None) -> int:
     parser.add_argument("--preset", action="append", choices=sorted(RESOLUTIONS),
                         help="preset to run (repeatable; default: cpu, fine and refined)")
     parser.add_argument("--lattice", default="D3Q19", choices=("D3Q19", "D2Q9"))
+    parser.add_argument("--body", action="append", choices=("ib", "sharp"),
+                        help="body boundary (repeatable; default: both, LBMConfig.body)")
     parser.add_argument("--episodes", type=int, default=3, help="timed 1 s episodes (median reported)")
     parser.add_argument("--json", action="store_true", help="print one JSON object on the last line")
     args = parser.parse_args(argv)
@@ -96,19 +102,27 @@ def main(argv=None) -> int:
         parser.error("--episodes must be >= 1")
     results = {}
     for preset in args.preset or ["cpu", "fine", "refined"]:
-        r = results[preset] = measure(preset, args.lattice, args.episodes)
-        parts = ", ".join(f"{k} {v:.3f}" for k, v in r["breakdown_s_per_s"].items())
-        levels = ", ".join(f"{k} {v:.3f}" for k, v in r["levels_s_per_s"].items())
-        print(f"{preset:8s} {args.lattice} dx={r['dx_m']:g} m, near the body {r['near_body_dx_m']:g} m, "
-              f"grids {r['grids']} ({r['cells']:,} cells, {r['cell_updates_per_physics_step']:,} cell "
-              f"updates per 4 ms, {r['markers']} markers, {r['lbm_substeps']} window steps per 4 ms): "
-              f"{r['wall_per_physical_s']:.3f} s wall per physical s (median of {r['episodes']}, range "
-              f"{r['range_wall_per_physical_s'][0]:.3f}-{r['range_wall_per_physical_s'][1]:.3f})  [{parts}]  "
-              f"fluid [{levels}]  LBM {r['lbm_mlups']:.0f} MLUPS", flush=True)
+        for body in args.body or ["ib", "sharp"]:
+            report(preset, body, results.setdefault(f"{preset}:{body}",
+                                                    measure(preset, args.lattice, body, args.episodes)))
     print(f"load average {os.getloadavg()[0]:.2f} (2-core machine: > 0.5 means other work shared the cores)")
     if args.json:
         print(json.dumps(results))
     return 0
+
+
+def report(preset: str, body: str, r: dict) -> None:
+    parts = ", ".join(f"{k} {v:.3f}" for k, v in r["breakdown_s_per_s"].items())
+    levels = ", ".join(f"{k} {v:.3f}" for k, v in r["levels_s_per_s"].items())
+    skin = (f"{r['markers']} markers" if body == "ib" else
+            "sharp skin " + ", ".join(f"{k} {v}" for k, v in r["sharp_cells"].items()) + " cells")
+    print(f"{preset:8s} {body:5s} {r['lattice']} dx={r['dx_m']:g} m, near the body {r['near_body_dx_m']:g} "
+          "m, "
+          f"grids {r['grids']} ({r['cells']:,} cells, {r['cell_updates_per_physics_step']:,} cell "
+          f"updates per 4 ms, {skin}, {r['lbm_substeps']} window steps per 4 ms): "
+          f"{r['wall_per_physical_s']:.3f} s wall per physical s (median of {r['episodes']}, range "
+          f"{r['range_wall_per_physical_s'][0]:.3f}-{r['range_wall_per_physical_s'][1]:.3f})  [{parts}]  "
+          f"fluid [{levels}]  LBM {r['lbm_mlups']:.0f} MLUPS", flush=True)
 
 
 if __name__ == "__main__":

@@ -431,9 +431,8 @@ class LBMFishPhysics(FishBody):
         origin, velocity = self.link_points(np.zeros((N_LINKS, 3)))
         rot = d.xmat[self._links]
         yaw = np.arctan2(rot[:, 3], rot[:, 0])
-        return self.shape.rows(self._near_cells(self.window.to_lattice(origin)), yaw,
-                               velocity[:, : self.dim] * (near.dt / near.dx), d.cvel[self._links, 2] * near.dt,
-                               t)
+        speed, spin = velocity[:, : self.dim] * (near.dt / near.dx), d.cvel[self._links, 2] * near.dt
+        return self.shape.rows(self._near_cells(self.window.to_lattice(origin)), yaw, speed, spin, t)
 
     def _inertial_feedback(self) -> tuple[np.ndarray, np.ndarray]:
         """Two (N_LINKS, 6) wrenches about each link's centre of mass over the last physics step: the

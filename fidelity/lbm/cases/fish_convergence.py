@@ -7,8 +7,8 @@ in MuJoCo (seed 0; `OPEN_LOOP`, committed, `record_open_loop` rewrites it), repl
 kinematics are the same at every spacing and only the fluid differs (closed loop, the controller steers
 back what the fluid changed). Each runs at every preset of `presets` (comma-separated names of
 physics.RESOLUTIONS) with each body boundary of `bodies` ("ib", "sharp": LBMConfig.body). Per run:
-the final heading change, the centre of mass's displacement along the goal (BL), its peak speed (BL/s) and its peak acceleration along the goal (BL/s², from the control-step
-velocities). Rows:
+the final heading change, the centre of mass's displacement along the goal (BL), its peak speed
+(BL/s) and its peak acceleration along the goal (BL/s², from the control-step velocities). Rows:
 - every refined preset against the uniform preset of the same near-body spacing, when both ran (the
   hierarchy must reproduce the uniform grid): displacement and peak speed within 10 %, heading within 3°;
 - `default` against the run of the finest near-body spacing (the convergence criterion of issue 13), with

@@ -371,10 +371,11 @@ def c_start(t: float) -> np.ndarray:
     return np.full(N_JOINTS, side * CSTART_ANGLE)
 
 
-def momentum_run(dx: float, duration: float, window: tuple[float, float], nu: float) -> dict[str, np.ndarray]:
+def momentum_run(dx: float, duration: float, window: tuple[float, float], nu: float,
+                 body: str = "ib") -> dict[str, np.ndarray]:
     """C-start in the closed box; per control step t (s), body and external-fluid momentum changes
-    (kg m/s, x and y), heading (rad), CoM (m)."""
-    fish = _physics("D3Q19", dx, nu=nu, boundary="periodic", follow=False, window=window)
+    (kg m/s, x and y), heading (rad), CoM (m); `body`: LBMConfig.body."""
+    fish = _physics("D3Q19", dx, nu=nu, boundary="periodic", follow=False, window=window, body=body)
     fish.reset()
     mass = fish.link_mass.sum()
 
@@ -392,18 +393,18 @@ def momentum_run(dx: float, duration: float, window: tuple[float, float], nu: fl
 
 @register("fish_momentum")
 def momentum(quick: bool, out: Path, dx=None, duration: float | None = None, window: float = 1.28,
-             nu: float = NU) -> list[dict]:
-    """quick: dx = 0.02; full: dx = 0.02 and 0.01; both 1 s (one episode). Box `window` x `window` m
-    x the tank depth. Heading and CoM are compared at the end with the MuJoCo fidelity under the same
-    command."""
+             nu: float = NU, body: str = "ib") -> list[dict]:
+    """quick: dx = 0.02; full: dx = 0.02 and 0.01; both 1 s (one episode); `body`: LBMConfig.body. Box
+    `window` x `window` m x the tank depth. Heading and CoM are compared at the end with the MuJoCo
+    fidelity under the same command."""
     duration = float(duration or 1.0)  # the env's episode, quick or full
     mj = swim(_mujoco_fish(), c_start, duration)
     mj_turn = math.degrees(math.remainder(mj["heading"][-1] - mj["heading"][0], 2 * math.pi))
     mj_shift = float(math.hypot(mj["com_x"][-1] - mj["com_x"][0], mj["com_y"][-1] - mj["com_y"][0]))
     rows = []
     for size in _resolutions(dx, (0.02,) if quick else (0.02, 0.01)):
-        h = momentum_run(size, duration, (window, window), nu)
-        _history(out, "momentum", "D3Q19", size, h)
+        h = momentum_run(size, duration, (window, window), nu, body)
+        _history(out, "momentum", "D3Q19" if body == "ib" else f"D3Q19_{body}", size, h)
         body = np.stack([h["body_px"], h["body_py"]], axis=1)
         fluid = np.stack([h["fluid_px"], h["fluid_py"]], axis=1)
         lag = np.stack([h["lag_px"], h["lag_py"]], axis=1)
@@ -413,7 +414,7 @@ def momentum(quick: bool, out: Path, dx=None, duration: float | None = None, win
         worst = int(np.argmax(error))
         turn = math.degrees(math.remainder(h["heading"][-1] - h["heading"][0], 2 * math.pi))
         shift = float(math.hypot(h["com_x"][-1] - h["com_x"][0], h["com_y"][-1] - h["com_y"][0]))
-        tag = f"D3Q19 dx={size:g}, {duration:g} s"
+        tag = f"D3Q19 dx={size:g}, {duration:g} s" + ("" if body == "ib" else f", {body} body")
         rows += [
             row("fish_momentum", f"|dp_body + dp_fluid| over the episode / peak |p_body| ({tag})", 0.0,
                 float(error[-1] / peak), tol=MOMENTUM_TOL,

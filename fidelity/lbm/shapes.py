@@ -241,10 +241,10 @@ def plate_crossing(par: ti.template(), k, p0, p1):
 
 @ti.func
 def plate_side(par: ti.template(), k, p):
-    """1 (local y >= 0) or 2 for a point within 2 cells of plate k's plane over its planform grown by a
-    cell, else 0."""
+    """1 (local y >= 0) or 2 for a point within 2 cells of plate k's plane over its planform grown by 2
+    cells (a diagonal link reaches 1.41 cells along the plate), else 0."""
     res = 0
     x, y, z = local(par, k, p)
-    if ti.abs(y) < 2.0 and in_planform(par, k, x, z, 1.0):
+    if ti.abs(y) < 2.0 and in_planform(par, k, x, z, 2.0):
         res = ti.select(y >= 0.0, 1, 2)
     return res

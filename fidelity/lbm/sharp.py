@@ -24,11 +24,17 @@ that the step will stream (the stepper's `post_at` / `store_at` find them in eit
    (f post-collision, ib the opposite direction); where x - c_i is not a fluid node on the same side
    (thin gaps, both sides of a plate) q < 1/2 falls back to plain bounce-back (as waLBerla's CurvedLinear).
    All values are computed before any is written.
-5. The momentum exchanged, Galilean invariant (Wen et al. 2014, JCP 266:161), per link
-       F = c_i (g_i + g_ib) - u_w (g_i - g_ib)
+5. The momentum exchanged, per link, in its conservative form
+       F = c_i (g_i + g_ib)
    with the shifted populations g = f - w: the pressure about the rest state (the rest pressure sums to
    exactly zero over the links of a closed skin, but on one link of the fish, a part of the skin open at
-   its joints, it would give hundreds of newtons that the joints carry), plus the momentum of the nodes
+   its joints, it would give hundreds of newtons that the joints carry). Not the Galilean-invariant form of
+   Wen et al. (2014, JCP 266:161), which adds - u_w (g_i - g_ib): moving-wall bounce-back creates and
+   destroys mass where the wall velocity varies along the skin, and that term books its momentum to the
+   body, not to the fluid; measured in the fish's C-start (D3Q19, 0.02 m, closed box) it broke the fluid's
+   momentum change against the body's impulse by 0.3 kg m/s by t = 0.4 s, the size of the body's momentum,
+   where this form closes it to round-off (for a translating body the extra term cancels between the
+   front and the back). Plus the momentum of the nodes
    covered (to the body) and of the nodes refilled (from the body, less what a swept node held before;
    Aidun, Lu & Ding 1998, JFM 373:287), summed per part as a force and a moment about the part's
    reference point in 64-bit fixed point: integer sums do not depend on the order of the atomic adds, so
@@ -484,7 +490,7 @@ class SharpBoundary:
             else:  # no fluid node behind: plain bounce-back
                 val = out + wall
             self.links[r, i] = val
-            self._book(k, xw, ci * (out + val) - uw * (out - val))
+            self._book(k, xw, ci * (out + val))
 
     @ti.kernel
     def _shifted(self, field: ti.template(), off: ti.types.ndarray()):

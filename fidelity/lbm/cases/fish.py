@@ -398,13 +398,14 @@ def momentum(quick: bool, out: Path, dx=None, duration: float | None = None, win
     `window` x `window` m x the tank depth. Heading and CoM are compared at the end with the MuJoCo
     fidelity under the same command."""
     duration = float(duration or 1.0)  # the env's episode, quick or full
+    boundary = body  # (`body` below: the body's momentum)
     mj = swim(_mujoco_fish(), c_start, duration)
     mj_turn = math.degrees(math.remainder(mj["heading"][-1] - mj["heading"][0], 2 * math.pi))
     mj_shift = float(math.hypot(mj["com_x"][-1] - mj["com_x"][0], mj["com_y"][-1] - mj["com_y"][0]))
     rows = []
     for size in _resolutions(dx, (0.02,) if quick else (0.02, 0.01)):
-        h = momentum_run(size, duration, (window, window), nu, body)
-        _history(out, "momentum", "D3Q19" if body == "ib" else f"D3Q19_{body}", size, h)
+        h = momentum_run(size, duration, (window, window), nu, boundary)
+        _history(out, "momentum", "D3Q19" if boundary == "ib" else f"D3Q19_{boundary}", size, h)
         body = np.stack([h["body_px"], h["body_py"]], axis=1)
         fluid = np.stack([h["fluid_px"], h["fluid_py"]], axis=1)
         lag = np.stack([h["lag_px"], h["lag_py"]], axis=1)
@@ -414,7 +415,7 @@ def momentum(quick: bool, out: Path, dx=None, duration: float | None = None, win
         worst = int(np.argmax(error))
         turn = math.degrees(math.remainder(h["heading"][-1] - h["heading"][0], 2 * math.pi))
         shift = float(math.hypot(h["com_x"][-1] - h["com_x"][0], h["com_y"][-1] - h["com_y"][0]))
-        tag = f"D3Q19 dx={size:g}, {duration:g} s" + ("" if body == "ib" else f", {body} body")
+        tag = f"D3Q19 dx={size:g}, {duration:g} s" + ("" if boundary == "ib" else f", {boundary} body")
         rows += [
             row("fish_momentum", f"|dp_body + dp_fluid| over the episode / peak |p_body| ({tag})", 0.0,
                 float(error[-1] / peak), tol=MOMENTUM_TOL,

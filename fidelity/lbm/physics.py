@@ -26,6 +26,11 @@ one-step lag. A lagged fluid inertia m_f against a body of mass m + M_a is stabl
 the response to forces by about M_a / (m + m_f) physics steps). State readouts (centre of mass, its
 velocity) use the physical masses only.
 
+Body boundary (`body`): the immersed boundary above ("ib", default), or "sharp": the link-wise skin of
+sharp.py on the fish's pieces (fish_shape.py), posed at the middle of each finest step by each link's
+rigid motion; its momentum exchange replaces steps 2-4's markers and forces, the fluid inside the skin is
+not fluid (no internal-fluid term), and the carried added mass drops the diffuse interface's extra cell.
+
 Lattice: D3Q19 in the 3-D window, or D2Q9 for the fish's horizontal section (`lattice="D2Q9"`), where
 forces per unit depth are multiplied by each link's mean body height (the fin's mean span on the fin;
 fish_surface.py explains why not the height at each marker). Lattice units inside the

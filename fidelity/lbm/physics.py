@@ -267,9 +267,9 @@ class LBMFishPhysics(FishBody):
         self.timing = dict.fromkeys(("lbm", "ib", "mujoco", "python"), 0.0)
         if cfg.body == "sharp":
             self.ib = None
-            self.shape = FishShape(profile_from_model(self.model), near.dx, self.dim)
-            self.sharp = SharpBoundary(self.fluid.finest, N_PARTS, profile=self.shape.profile,
-                                       capacity=self.shape.capacity())
+            self.fish_shape = FishShape(profile_from_model(self.model), near.dx, self.dim)
+            self.sharp = SharpBoundary(self.fluid.finest, N_PARTS, profile=self.fish_shape.profile,
+                                       capacity=self.fish_shape.capacity())
             self.fluid.finest.force_box = None
         else:
             markers = MarkerSet(self._near_cells(self.window.to_lattice(pose.positions)),
@@ -424,7 +424,7 @@ class LBMFishPhysics(FishBody):
         impulse = self.sharp.take_impulse() * (self._force_scale / applied)
         impulse[:, 3:] *= self.near_units.dx
         if self.dim == 2:
-            impulse *= self.shape.depth[:, None]
+            impulse *= self.fish_shape.depth[:, None]
         wrench = impulse[:N_LINKS].copy()
         wrench[-1] += impulse[FIN]
         return wrench
@@ -437,7 +437,7 @@ class LBMFishPhysics(FishBody):
         rot = d.xmat[self._links]
         yaw = np.arctan2(rot[:, 3], rot[:, 0])
         speed, spin = velocity[:, : self.dim] * (near.dt / near.dx), d.cvel[self._links, 2] * near.dt
-        return self.shape.rows(self._near_cells(self.window.to_lattice(origin)), yaw, speed, spin, t)
+        return self.fish_shape.rows(self._near_cells(self.window.to_lattice(origin)), yaw, speed, spin, t)
 
     def _inertial_feedback(self) -> tuple[np.ndarray, np.ndarray]:
         """Two (N_LINKS, 6) wrenches about each link's centre of mass over the last physics step: the

@@ -98,17 +98,5 @@ class FishShape:
         front = np.arange(0, N_LINKS - 1)
         rows[joints, sh.P_A + 2], rows[joints, sh.P_A + 3] = cos[front], sin[front]
         rows[joints, sh.P_A + 4] = yaw_rate[front]
-        # cell boxes: the local boxes turned and placed, grown by 3 cells (shapes.set_box, vectorized)
-        lo, hi = self._extent[:, 0], self._extent[:, 1]
-        cx = np.stack([lo[:, 0], lo[:, 0], hi[:, 0], hi[:, 0]], axis=1)
-        cy = np.stack([lo[:, 1], hi[:, 1], lo[:, 1], hi[:, 1]], axis=1)
-        c, s = rows[:, sh.P_COS, None], rows[:, sh.P_SIN, None]
-        wx, wy = c * cx - s * cy + rows[:, sh.P_O, None], s * cx + c * cy + rows[:, sh.P_O + 1, None]
-        margin = 3.0
-        rows[:, sh.P_LO] = np.floor(wx.min(axis=1) - margin)
-        rows[:, sh.P_HI] = np.ceil(wx.max(axis=1) + margin) + 1
-        rows[:, sh.P_LO + 1] = np.floor(wy.min(axis=1) - margin)
-        rows[:, sh.P_HI + 1] = np.ceil(wy.max(axis=1) + margin) + 1
-        rows[:, sh.P_LO + 2] = np.floor(rows[:, sh.P_O + 2] + lo[:, 2] - margin)
-        rows[:, sh.P_HI + 2] = np.ceil(rows[:, sh.P_O + 2] + hi[:, 2] + margin) + 1
+        sh.set_boxes(rows, self._extent[:, 0], self._extent[:, 1])
         return rows

@@ -70,15 +70,28 @@ def set_frame(row: np.ndarray, origin, yaw: float, velocity=(0.0, 0.0, 0.0), yaw
     row[P_COS], row[P_SIN], row[P_W] = math.cos(yaw), math.sin(yaw), yaw_rate
 
 
-def set_box(row: np.ndarray, local_lo, local_hi, margin: float = 3.0) -> None:
-    """The piece's cell box: the box of its local extent [local_lo, local_hi] (x, y, z cells) turned by its
-    yaw and placed at its origin, grown by `margin` cells (the link tests reach phi < 3)."""
-    c, s = float(row[P_COS]), float(row[P_SIN])
-    corners = np.array([[x, y] for x in (local_lo[0], local_hi[0]) for y in (local_lo[1], local_hi[1])])
-    world = corners @ np.array([[c, s], [-s, c]]) + row[P_O: P_O + 2]
-    lo = np.append(world.min(axis=0), row[P_O + 2] + local_lo[2]) - margin
-    hi = np.append(world.max(axis=0), row[P_O + 2] + local_hi[2]) + margin
-    row[P_LO: P_LO + 3], row[P_HI: P_HI + 3] = np.floor(lo), np.ceil(hi) + 1
+BOX_MARGIN = 3.0  # cells a piece's box reaches beyond its extent (the link tests reach phi < 3)
+
+
+def set_boxes(rows: np.ndarray, local_lo: np.ndarray, local_hi: np.ndarray) -> None:
+    """The pieces' cell boxes, rows (n, NPP) in place: the box of each local extent [local_lo, local_hi]
+    ((n, 3) x, y, z cells) turned by the piece's yaw, placed at its origin and grown by BOX_MARGIN."""
+    lo, hi = np.asarray(local_lo, dtype=float), np.asarray(local_hi, dtype=float)
+    cx = np.stack([lo[:, 0], lo[:, 0], hi[:, 0], hi[:, 0]], axis=1)  # the four corners in x-y
+    cy = np.stack([lo[:, 1], hi[:, 1], lo[:, 1], hi[:, 1]], axis=1)
+    c, s = rows[:, P_COS, None], rows[:, P_SIN, None]
+    wx, wy = c * cx - s * cy + rows[:, P_O, None], s * cx + c * cy + rows[:, P_O + 1, None]
+    rows[:, P_LO] = np.floor(wx.min(axis=1) - BOX_MARGIN)
+    rows[:, P_HI] = np.ceil(wx.max(axis=1) + BOX_MARGIN) + 1
+    rows[:, P_LO + 1] = np.floor(wy.min(axis=1) - BOX_MARGIN)
+    rows[:, P_HI + 1] = np.ceil(wy.max(axis=1) + BOX_MARGIN) + 1
+    rows[:, P_LO + 2] = np.floor(rows[:, P_O + 2] + lo[:, 2] - BOX_MARGIN)
+    rows[:, P_HI + 2] = np.ceil(rows[:, P_O + 2] + hi[:, 2] + BOX_MARGIN) + 1
+
+
+def set_box(row: np.ndarray, local_lo, local_hi) -> None:
+    """set_boxes for one piece's row (NPP,) and local extent (3 values each)."""
+    set_boxes(row[None], np.atleast_2d(local_lo), np.atleast_2d(local_hi))
 
 
 def sphere(centre, radius: float, part: int = 0, velocity=(0.0, 0.0, 0.0)) -> np.ndarray:

@@ -199,12 +199,10 @@ class SharpBoundary:
 
     @ti.func
     def _wrap(self, cell):
-        """A neighbour's cell index wrapped along the periodic axes."""
+        """A neighbour's cell index (within a cell of the grid) wrapped along the periodic axes."""
         out = cell
         for a in ti.static(range(self.dim)):
-            if ti.static(self.periodic[a]):
-                n = ti.static(self.solver.shape[a])
-                out[a] = (cell[a] + n) % n
+            out[a] = self.st._wrap(self.ip, cell[a], a, False)
         return out
 
     @ti.func

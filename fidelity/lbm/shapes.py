@@ -18,7 +18,8 @@ the distance to the skin near it); the body's phi is the minimum over its pieces
 - SPHERE (a circle in 2-D) and HALFSPACE (solid at local y < 0: walls at off-grid positions).
 A PLATE is a zero-thickness, two-sided surface in the piece's local y = 0 plane (the caudal fin): it
 blocks the links that cross it and has no inside; planform s = s0 - x in [root, tip], |z| <= span(s)
-linear from root to tip (3-D).
+linear from root to tip (3-D), or elliptic (`disk`: span(s) = span_root sqrt(1 - e^2), e from -1 at the
+root to 1 at the tip).
 """
 
 
@@ -114,16 +115,22 @@ def halfspace(point, yaw: float, extent: float, part: int = 0, velocity=(0.0, 0.
 
 
 def plate(origin, yaw: float, root: float, tip: float, span_root: float, span_tip: float, s0: float = 0.0,
-          part: int = 0, velocity=(0.0, 0.0, 0.0), yaw_rate: float = 0.0) -> np.ndarray:
+          part: int = 0, velocity=(0.0, 0.0, 0.0), yaw_rate: float = 0.0, elliptic: bool = False) -> np.ndarray:
     """A trapezoidal plate in the local y = 0 plane: s = s0 - x from root to tip (cells), half-span linear
-    from span_root to span_tip (3-D)."""
+    from span_root to span_tip (3-D); `elliptic`: the elliptic planform of half-span span_root (module doc)."""
     row = empty_rows(1)[0]
     row[P_KIND], row[P_PART], row[P_PART2] = PLATE, part, -1
-    row[P_A: P_A + 5] = s0, root, tip, span_root, span_tip
+    row[P_A: P_A + 6] = s0, root, tip, span_root, span_tip, float(elliptic)
     set_frame(row, origin, yaw, velocity, yaw_rate)
-    span = max(span_root, span_tip)
+    span = span_root if elliptic else max(span_root, span_tip)
     set_box(row, (s0 - tip, 0.0, -span), (s0 - root, 0.0, span))
     return row
+
+
+def disk(centre, radius: float, yaw: float = 0.0, part: int = 0, velocity=(0.0, 0.0, 0.0)) -> np.ndarray:
+    """A zero-thickness disk of `radius` cells at `centre` in the plane through it whose normal is the
+    local y axis (yaw 0: normal +y); 2-D: a segment of length 2 radius."""
+    return plate(centre, yaw, -radius, radius, radius, radius, part=part, velocity=velocity, elliptic=True)
 
 
 # ----------------------------------------------------------------------------------------- Taichi side
@@ -202,6 +209,32 @@ def body_phi(par: ti.template(), table: ti.template(), n, p):
 
 
 @ti.func
+def body_phi_near(par: ti.template(), table: ti.template(), n, p, reach):
+    """(phi, piece, near) as body_phi, and the bit mask of the pieces whose phi at p is below `reach`: with
+    phi's Lipschitz constant L, only those can reach into the segments from p shorter than reach / L."""
+    best, arg, near = FAR, -1, 0
+    for k in range(n):
+        v = piece_phi(par, table, k, p)
+        if v < reach:
+            near |= 1 << k
+        if v < best:
+            best, arg = v, k
+    return best, arg, near
+
+
+@ti.func
+def masked_phi(par: ti.template(), table: ti.template(), n, p, mask):
+    """(phi, piece) as body_phi over only the pieces of the bit mask `mask` (FAR, -1 for none)."""
+    best, arg = FAR, -1
+    for k in range(n):
+        if (mask >> k) & 1:
+            v = piece_phi(par, table, k, p)
+            if v < best:
+                best, arg = v, k
+    return best, arg
+
+
+@ti.func
 def blend(par: ti.template(), k, p):
     """Weight of a JOINT piece's back link at p (0 at the front link's end plane, 1 at the back link's
     start plane); 1 for every other kind."""
@@ -235,6 +268,9 @@ def in_planform(par: ti.template(), k, x, z, grow):
     root, tip = par[k, P_A + 1], par[k, P_A + 2]
     t = ti.min(ti.max((s - root) / ti.max(tip - root, 1e-9), 0.0), 1.0)
     span = par[k, P_A + 3] * (1.0 - t) + par[k, P_A + 4] * t
+    if par[k, P_A + 5] > 0.0:  # elliptic
+        e = 2.0 * t - 1.0
+        span = par[k, P_A + 3] * ti.sqrt(ti.max(1.0 - e * e, 0.0))
     return root - grow <= s and s <= tip + grow and ti.abs(z) <= span + grow
 
 

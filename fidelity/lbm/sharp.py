@@ -44,7 +44,10 @@ that the step will stream (the stepper's `post_at` / `store_at` find them in eit
 Two kernel launches per step (classification; the rest), each stage a loop of its own: a launch costs
 40-70 us here and every ndarray argument adds 15-20 us, so the body's state lives in fields of its own
 and the pieces are uploaded once (Taichi compiles the kernels once per body, about 6 s in 3-D). Cost:
-the classification walks the pieces' boxes (volume); the rest is proportional to the skin.
+the classification walks the pieces' boxes (volume) and records per cell the pieces within BAND_WIDTH
+(`near`); the rest is proportional to the skin and tests only those pieces (phi is Lipschitz with a
+constant below 2 / sqrt(2), so no other piece reaches into a link) and the plates only from cells beside
+one.
 """
 
 import numpy as np
@@ -59,7 +62,7 @@ SOLID, BAND, UNCOVERED, SWEPT, COVERED, CODE_BITS = 1, 2, 4, 8, 16, 5
 BAND_WIDTH = 2.0  # cells: fluid nodes with phi below this test their links (|grad phi| <~ 1.2, links <= 1.5)
 NO_LINK = 1.0e30
 FIXED = float(2**36)  # fixed-point scale of the impulse sums (lattice units)
-MAX_PIECES = 32
+MAX_PIECES = 32  # bits of a cell's `near` mask
 
 
 class SharpBoundaryError(RuntimeError):
@@ -84,6 +87,7 @@ class SharpBoundary:
         self.mark = ti.field(ti.i32, shape)  # gen << CODE_BITS | code of the last classification
         self.side = ti.field(ti.i32, shape)  # gen << 2 | plate side code
         self.phi = ti.field(ti.f32, shape)
+        self.near = ti.field(ti.i32, shape)  # bit mask of the pieces with phi < BAND_WIDTH at the cell
         self._scratch = ti.field(ti.i32, shape)  # shift()
         self.lists = ti.field(ti.i32, (3, cap, self.dim))  # band, solid, refilled cells
         self.count = ti.field(ti.i32, 4)  # band, solid, refilled, overflow
@@ -214,6 +218,11 @@ class SharpBoundary:
         return sh.body_phi(self.par, self.table, self.n_pieces[None], p)
 
     @ti.func
+    def _near_phi(self, cell, p):
+        """(phi, piece) at p of the pieces near `cell` (classified this step): all a link from it can reach."""
+        return sh.masked_phi(self.par, self.table, self.n_pieces[None], p, self.near[cell])
+
+    @ti.func
     def _moments(self, f: ti.template(), p, ph: ti.template(), cell):
         """(drho, j) of the post-collision populations of a cell (j a dim-vector)."""
         drho, j = 0.0, ti.Vector.zero(ti.f32, self.dim)
@@ -281,15 +290,16 @@ class SharpBoundary:
         return ti.min(self.count[which], self.capacity)
 
     @ti.func
-    def _root(self, p0, c, f0, t1, f1):
-        """Where phi crosses zero on p0 + t c, t in (0, t1], from phi(p0) = f0 > 0 > phi(p0 + t1 c) = f1:
-        the secant of the two, then two steps of Illinois regula falsi on the body's phi (phi is smooth
-        on the scale of a cell, so the error is far below a cell). Returns (t, the piece there)."""
+    def _root(self, cell, p0, c, f0, t1, f1):
+        """Where phi crosses zero on p0 + t c, t in (0, t1], from phi(p0) = f0 > 0 > phi(p0 + t1 c) = f1
+        (p0 the position of `cell`): the secant of the two, then two steps of Illinois regula falsi on the
+        phi of the pieces near the cell (phi is smooth on the scale of a cell, so the error is far below
+        a cell). Returns (t, the piece there)."""
         a, fa, b, fb = 0.0, f0, t1, f1
         kb, side = -1, 0
         for _ in range(2):
             t = (a * fb - b * fa) / (fb - fa)
-            ft, kt = self._body_phi([p0[d] + t * c[d] for d in ti.static(range(self.dim))])
+            ft, kt = self._near_phi(cell, [p0[d] + t * c[d] for d in ti.static(range(self.dim))])
             if ft < 0.0:
                 b, fb, kb = t, ft, kt
                 if side == -1:
@@ -302,7 +312,7 @@ class SharpBoundary:
                 side = 1
         t = (a * fb - b * fa) / (fb - fa)
         if kb < 0:  # every step landed outside: the piece at the far end
-            _, kb = self._body_phi([p0[d] + t1 * c[d] for d in ti.static(range(self.dim))])
+            _, kb = self._near_phi(cell, [p0[d] + t1 * c[d] for d in ti.static(range(self.dim))])
         return t, kb
 
     # ----------------------------------------------------------------------------------- kernels
@@ -312,7 +322,7 @@ class SharpBoundary:
         for cell in ti.grouped(ti.ndrange(*[(self.box[a], self.box[3 + a])
                                             for a in ti.static(range(self.dim))])):
             p = self._pos(cell)
-            value, _ = self._body_phi(p)
+            value, _, near_pieces = sh.body_phi_near(self.par, self.table, self.n_pieces[None], p, BAND_WIDTH)
             old = self.mark[cell]
             was_solid = (old >> CODE_BITS) == gen - 1 and (old & SOLID) != 0
             code = 0
@@ -337,6 +347,7 @@ class SharpBoundary:
             self.side[cell] = (gen << 2) | near
             self.mark[cell] = (gen << CODE_BITS) | code
             self.phi[cell] = value
+            self.near[cell] = near_pieces
         for k in range(3):
             self.count[k] = 0
         ti.loop_config(serialize=self.serial)
@@ -421,7 +432,7 @@ class SharpBoundary:
         """Step 3 for the r-th solid node (and the momentum of a covered one, step 5)."""
         cell = self._cell(1, r)
         pf = self._pos(cell)
-        _, k = self._body_phi(pf)
+        _, k = self._near_phi(cell, pf)
         if book != 0 and (self.mark[cell] & COVERED) != 0:
             _, j_old = self._moments(f, p, ph, cell)
             self._book(k, pf, j_old)
@@ -441,24 +452,27 @@ class SharpBoundary:
         yf = self._pos(cell + self._c(i))
         here = (self.mark[y] >> CODE_BITS) == gen
         q, k = sh.NO_HIT, -1
+        near_plate = (self.side[cell] & 3) != 0  # only then can a link from the cell cross a plate
         if self._solid(y, gen):
-            q, k = self._root(pf, ci, phi_x, 1.0, self.phi[y])
+            q, k = self._root(cell, pf, ci, phi_x, 1.0, self.phi[y])
         elif here and phi_x + self.phi[y] < ci.norm():  # both ends fluid: a part thinner than the link?
             mid = [pf[a] + 0.5 * ci[a] for a in ti.static(range(self.dim))]
-            f_mid, _ = self._body_phi(mid)
+            f_mid, _ = self._near_phi(cell, mid)
             if f_mid < 0.0:
-                q, k = self._root(pf, ci, phi_x, 0.5, f_mid)
-        for j in range(self.n_pieces[None]):
-            if ti.cast(self.par[j, sh.P_KIND], ti.i32) == sh.PLATE:
-                t = sh.plate_crossing(self.par, j, pf, yf)
-                if t < q:
-                    q, k = t, j
+                q, k = self._root(cell, pf, ci, phi_x, 0.5, f_mid)
+        if near_plate:
+            for j in range(self.n_pieces[None]):
+                if ti.cast(self.par[j, sh.P_KIND], ti.i32) == sh.PLATE:
+                    t = sh.plate_crossing(self.par, j, pf, yf)
+                    if t < q:
+                        q, k = t, j
         if k < 0:  # no piece at the crossing (a point beyond every piece's box): no wall
             q = sh.NO_HIT
         second = 0
         if q < 0.5:
             z = self._wrap(cell - self._c(i))
-            if not self._solid(z, gen) and not self._crosses_plate(self._pos(cell - self._c(i)), pf):
+            if not self._solid(z, gen) and not (near_plate and
+                                                self._crosses_plate(self._pos(cell - self._c(i)), pf)):
                 second = 1
         self.q[r, i] = ti.max(q, 1.0e-4)
         self.hit[r, i] = 2 * k + second

@@ -115,9 +115,11 @@ def halfspace(point, yaw: float, extent: float, part: int = 0, velocity=(0.0, 0.
 
 
 def plate(origin, yaw: float, root: float, tip: float, span_root: float, span_tip: float, s0: float = 0.0,
-          part: int = 0, velocity=(0.0, 0.0, 0.0), yaw_rate: float = 0.0, elliptic: bool = False) -> np.ndarray:
+          part: int = 0, velocity=(0.0, 0.0, 0.0), yaw_rate: float = 0.0,
+          elliptic: bool = False) -> np.ndarray:
     """A trapezoidal plate in the local y = 0 plane: s = s0 - x from root to tip (cells), half-span linear
-    from span_root to span_tip (3-D); `elliptic`: the elliptic planform of half-span span_root (module doc)."""
+    from span_root to span_tip (3-D); `elliptic`: the elliptic planform of half-span span_root (module
+    doc)."""
     row = empty_rows(1)[0]
     row[P_KIND], row[P_PART], row[P_PART2] = PLATE, part, -1
     row[P_A: P_A + 6] = s0, root, tip, span_root, span_tip, float(elliptic)

@@ -219,7 +219,8 @@ class SharpBoundary:
 
     @ti.func
     def _near_phi(self, cell, p):
-        """(phi, piece) at p of the pieces near `cell` (classified this step): all a link from it can reach."""
+        """(phi, piece) at p of the pieces near `cell` (classified this step): all that a link from it
+        can reach."""
         return sh.masked_phi(self.par, self.table, self.n_pieces[None], p, self.near[cell])
 
     @ti.func

@@ -81,3 +81,19 @@ def test_fish_with_the_sharp_body_swims_in_2d():
     assert np.isfinite(fish.fluid_wrench).all() and np.abs(fish.fluid_wrench[:, :2]).max() > 0.01
     assert abs(state.heading - start.heading) > np.radians(5)  # the bend turns the head
     assert fish.interior_momentum() == pytest.approx(np.zeros(3))  # no fluid inside a sharp skin
+
+
+def test_disk_blocks_the_links_through_its_circle_only():
+    import taichi as ti
+
+    par = ti.field(ti.f32, (1, sh.NPP))
+    par.from_numpy(sh.disk((0.0, 0.0, 0.0), 5.0)[None])  # normal +y, centred at the origin
+
+    @ti.kernel
+    def crossing(x: ti.f32, z: ti.f32) -> ti.f32:
+        return sh.plate_crossing(par, 0, [x, -0.25, z], [x, 0.75, z])
+
+    for x, z in [(0.0, 4.9), (4.9, 0.0), (3.4, 3.4), (-3.4, -3.4)]:  # radius <= 4.9
+        assert crossing(x, z) == pytest.approx(0.25)
+    for x, z in [(0.0, 5.1), (-5.1, 0.0), (3.6, 3.6)]:  # radius >= 5.09
+        assert crossing(x, z) >= 1.0

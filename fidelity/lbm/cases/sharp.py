@@ -10,6 +10,11 @@ Lattice units inside; SI where a benchmark is in SI (Schäfer–Turek). Cases:
   cells per D, against C_D = 5.5795, beside the immersed boundary at the same cells.
 - `sharp_towed`: Galilean invariance of the moving boundary (links, refill, covered nodes): the C_D of a
   cylinder towed through fluid at rest against that of the fixed cylinder in a uniform stream, Re = 20.
+- `sharp_added_mass`: added mass of a sphere and of a zero-thickness disk oscillating along y in a
+  periodic D3Q19 box, far below the box's acoustic frequency (incompressible) and at a small amplitude
+  (linear): the in-phase part of the force against the sphere's exact oscillating Stokes flow (Landau &
+  Lifshitz, Fluid Mechanics §24: m_a (1 + 9 delta / 2R), delta = sqrt(2 nu / omega) the Stokes layer)
+  and the disk's potential-flow (8/3) rho a^3 (the Stokes layer 1 % of the radius or less for both).
 """
 
 from __future__ import annotations
@@ -216,3 +221,80 @@ def sharp_towed(quick: bool, out: Path, resolution: int | None = None,
                    "C_D_fixed": h_fixed})
     return [row("sharp_towed", f"C_D towed / fixed cylinder, Re=20, {n} cells/D, {travel:g} D", fixed, towed,
                 tol=0.02, note=f"fixed {fixed:.4g}, towed {towed:.4g}; far-field box 12 D wide")]
+
+
+# ------------------------------------------------------------------------------------- added mass
+def oscillating_force(body: str, radius: float, n: int, nu: float, period: int, amplitude: float,
+                      periods: int) -> tuple[float, float, np.ndarray]:
+    """A sphere or disk (`body`) of `radius` cells near the centre of a periodic n^3 box (off the grid's
+    nodes; the disk's plane midway between two lattice planes), its position y = A s(t) sin(omega t)
+    (A = `amplitude` cells, `period` steps; s = sin^2(pi t / 2T) ramps it up over the first period, then
+    1); the fluid's force F_y per step, fitted over the later periods as F = -m a - c v: returns (m, c,
+    the F history)."""
+    solver = LBMSolver((n, n, n), lattice="D3Q19", nu=nu, collision="regularized", smagorinsky=0.1)
+    solver.force_box = None
+    centre = np.array([0.5 * n + 0.23, 0.5 * n + 0.5, 0.5 * n + 0.37])
+    omega = 2.0 * math.pi / period
+
+    def piece(t: float) -> np.ndarray:
+        ramp, slope = (math.sin(0.5 * math.pi * t / period) ** 2,
+                       0.5 * math.pi / period * math.sin(math.pi * t / period)) if t < period else (1.0, 0.0)
+        at = centre + (0.0, amplitude * ramp * math.sin(omega * t), 0.0)
+        velocity = (0.0, amplitude * (ramp * omega * math.cos(omega * t) + slope * math.sin(omega * t)), 0.0)
+        return (sh.sphere(at, radius, velocity=velocity) if body == "sphere" else
+                sh.disk(at, radius, velocity=velocity))[None]
+
+    sharp = SharpBoundary(solver, 1)
+    sharp.initialize(piece(0.0))
+    steps = periods * period
+    force = np.empty(steps)
+    for k in range(steps):
+        at = piece(k + 0.5)
+        sharp.apply(at, at[:, sh.P_O: sh.P_O + 3])
+        solver.step()
+        force[k] = sharp.take_impulse()[0, 1]
+    t = np.arange(steps) + 0.5
+    late = t >= period
+    velocity, accel = amplitude * omega * np.cos(omega * t), -amplitude * omega**2 * np.sin(omega * t)
+    design = np.column_stack([-accel[late], -velocity[late]])
+    (mass, damping), *_ = np.linalg.lstsq(design, force[late], rcond=None)
+    return float(mass), float(damping), force
+
+
+@register("sharp_added_mass")
+def sharp_added_mass(quick: bool, out: Path, radii: str | None = None) -> list[dict]:
+    """Sphere and disk added mass (module doc) at two radii (cells; quick: 4, 6; full: 6, 10; `radii`:
+    comma-separated) in periodic boxes 8 radii wide: each against its reference, and the first-order
+    extrapolation of the two (the excess of an unresolved Stokes layer falls like 1 / radius) against 1.
+    Period 2000 steps (the box's sound crosses it in n / c_s <= 139 steps), amplitude 0.3 cells (the disk
+    stays between two lattice planes: no node changes sides), two periods fitted after the ramp."""
+    sizes = [float(r) for r in (radii or ("4,6" if quick else "6,10")).split(",")]
+    period, amplitude, periods, nu = 2000, 0.3, 3, 1.0e-5
+    omega = 2.0 * math.pi / period
+    delta = math.sqrt(2.0 * nu / omega)  # the Stokes layer, 0.08 cells
+    rows = []
+    for body in ("sphere", "disk"):
+        ratios = []
+        for radius in sizes:
+            n = int(8 * math.ceil(8.0 * radius / 8))
+            mass, damping, force = oscillating_force(body, radius, n, nu, period, amplitude, periods)
+            if body == "sphere":
+                ref = 2.0 / 3.0 * math.pi * radius**3 * (1.0 + 4.5 * delta / radius)
+                theory = "Stokes oscillating sphere, (2/3) pi R^3 (1 + 9 delta / 2R)"
+            else:
+                ref = 8.0 / 3.0 * radius**3
+                theory = "potential flow, (8/3) rho a^3"
+            ratios.append(mass / ref)
+            write_history(Path(out) / f"sharp_added_mass_{body}_r{radius:g}.csv",
+                          {"step": np.arange(len(force)), "F_y": force})
+            note = (f"{theory}; box {n}^3 periodic, period {period} steps, amplitude {amplitude:g} cells, "
+                    f"nu {nu:g} (Stokes layer {delta:.2f} cells); excess x radius "
+                    f"{(mass / ref - 1) * radius:.2f} cells; fitted damping {damping:.4g}")
+            rows.append(row("sharp_added_mass", f"added mass of an oscillating {body}, radius {radius:g} "
+                            "cells", ref, mass, tol=0.05, note=note))
+        (r1, r2), (m1, m2) = sizes[-2:], ratios[-2:]
+        limit = (r2 * m2 - r1 * m1) / (r2 - r1)
+        rows.append(row("sharp_added_mass", f"{body} added mass / reference extrapolated to an infinite "
+                        f"radius (first order, radii {r1:g}, {r2:g})", 1.0, limit, tol=0.05,
+                        note=f"ratios {m1:.4f}, {m2:.4f}"))
+    return rows

@@ -63,6 +63,7 @@ from fidelity.lbm.window import Window
 
 LATTICES = ("D3Q19", "D2Q9")
 BODIES = ("ib", "sharp")
+WALLS = ("no_slip", "slip")
 DEFAULT_VMAX = {"vorticity": 30.0, "speed": 0.5}  # colour scales of rendered fields: 1/s, m/s
 
 
@@ -87,6 +88,7 @@ class LBMConfig:
     max_surface_speed: float = 2.0  # m/s, fastest skin speed expected (bang-bang C-start in MuJoCo: 1.9)
     max_lattice_speed: float | None = None  # cells/step allowed at max_surface_speed; None: `lattice_speed`
     body: str = "ib"  # the body boundary: "ib" (diffuse immersed boundary) or "sharp" (link-wise, sharp.py)
+    wall: str = "no_slip"  # the sharp body's wall: "no_slip" or "slip" (free slip along the skin, sharp.py)
     ib_iterations: int = 3  # multi-direct forcing passes
     kernel: str = "roma3"  # IB delta kernel
     retraction: float = 0.0  # near-body cells: the fish's markers lie this far inside its skin (fish_surface)
@@ -98,6 +100,10 @@ class LBMConfig:
     def __post_init__(self):
         if self.body not in BODIES:
             raise ValueError(f"unknown body boundary {self.body!r}; choose one of {BODIES}")
+        if self.wall not in WALLS:
+            raise ValueError(f"unknown wall {self.wall!r}; choose one of {WALLS}")
+        if self.wall == "slip" and self.body != "sharp":
+            raise ValueError("wall='slip' needs the sharp body boundary: set body='sharp'")
         if self.lattice not in LATTICES:
             raise ValueError(f"unknown lattice {self.lattice!r}; choose one of {LATTICES}")
         if self.boundary not in ("far_field", "periodic"):
@@ -269,7 +275,7 @@ class LBMFishPhysics(FishBody):
             self.ib = None
             self.fish_shape = FishShape(profile_from_model(self.model), near.dx, self.dim)
             self.sharp = SharpBoundary(self.fluid.finest, N_PARTS, profile=self.fish_shape.profile,
-                                       capacity=self.fish_shape.capacity())
+                                       capacity=self.fish_shape.capacity(), slip=cfg.wall == "slip")
             self.fluid.finest.force_box = None
         else:
             markers = MarkerSet(self._near_cells(self.window.to_lattice(pose.positions)),

@@ -23,7 +23,11 @@ that the step will stream (the stepper's `post_at` / `store_at` find them in eit
        q >= 1/2: f_ib(x) = [f_i(x) + (2q - 1) f_ib(x) - 6 w_i c_i.u_w] / (2q)
    (f post-collision, ib the opposite direction); where x - c_i is not a fluid node on the same side
    (thin gaps, both sides of a plate) q < 1/2 falls back to plain bounce-back (as waLBerla's CurvedLinear).
-   All values are computed before any is written.
+   All values are computed before any is written. With `slip`, u_w is the wall's velocity along the
+   skin's normal and the node's own fluid velocity along the skin (a free-slip wall: no tangential
+   stress). No-slip walls carry a layer of fluid about 0.8 cells thick where the Stokes layer is thinner
+   than a cell (water on every preset), which makes an oscillating body's added mass too large by about 5
+   cells / R (docs/validation.md, `sharp_added_mass`); the slip wall is the model for that limit.
 5. The momentum exchanged, per link, in its conservative form
        F = c_i (g_i + g_ib)
    with the shifted populations g = f - w: the pressure about the rest state (the rest pressure sums to
@@ -73,11 +77,13 @@ class SharpBoundaryError(RuntimeError):
 class SharpBoundary:
     """The link-wise boundary of a body on `solver` (module doc); `n_parts` force buckets; `profile`: the
     section table of SECTION pieces (shapes.Profile); `capacity`: the most band, solid or refilled cells
-    (default: every cell of the grid up to 2^20)."""
+    (default: every cell of the grid up to 2^20); `slip`: a free-slip wall instead of no-slip (module doc,
+    step 4)."""
 
     def __init__(self, solver, n_parts: int, profile: "sh.Profile | None" = None,
-                 capacity: int | None = None):
+                 capacity: int | None = None, slip: bool = False):
         self.solver, self.st, self.lattice = solver, solver._stepper, solver.lattice
+        self.slip = bool(slip)
         self.dim, self.n_parts = solver.dim, int(n_parts)
         shape, q = solver.shape, solver.lattice.q
         cap = int(capacity or min(int(np.prod(shape)), 1 << 20))
@@ -222,6 +228,34 @@ class SharpBoundary:
         """(phi, piece) at p of the pieces near `cell` (classified this step): all that a link from it
         can reach."""
         return sh.masked_phi(self.par, self.table, self.n_pieces[None], p, self.near[cell])
+
+    @ti.func
+    def _phi_gradient(self, cell):
+        """2 grad phi at a cell by central differences (its neighbours are classified with it)."""
+        g = ti.Vector.zero(ti.f32, self.dim)
+        for a in ti.static(range(self.dim)):
+            e = ti.Vector.unit(self.dim, a, ti.i32)
+            g[a] = self.phi[self._wrap(cell + e)] - self.phi[self._wrap(cell - e)]
+        return g
+
+    @ti.func
+    def _slip_velocity(self, f: ti.template(), p, ph: ti.template(), cell, k, uw):
+        """The velocity a slip wall imposes on the links of a band node: the wall's own (uw) along the
+        skin's normal (phi's gradient at the node; a plate's own normal), the node's fluid velocity
+        along the skin, so that the wall takes no tangential stress."""
+        normal = ti.Vector.zero(ti.f32, self.dim)
+        if ti.cast(self.par[k, sh.P_KIND], ti.i32) == sh.PLATE:
+            normal[0], normal[1] = -self.par[k, sh.P_SIN], self.par[k, sh.P_COS]
+        else:
+            normal = self._phi_gradient(cell)
+        res = uw
+        size = normal.norm()
+        if size > 1e-6:
+            normal /= size
+            drho, j = self._moments(f, p, ph, cell)
+            rel = j / (1.0 + drho) - uw
+            res = uw + rel - rel.dot(normal) * normal
+        return res
 
     @ti.func
     def _moments(self, f: ti.template(), p, ph: ti.template(), cell):
@@ -396,9 +430,7 @@ class SharpBoundary:
             sign = ti.select(sh.plate_side(self.par, k, pf) == 1, 1.0, -1.0)
             normal[0], normal[1] = -sign * self.par[k, sh.P_SIN], sign * self.par[k, sh.P_COS]
         else:
-            for a in ti.static(range(self.dim)):
-                e = ti.Vector.unit(self.dim, a, ti.i32)
-                normal[a] = self.phi[self._wrap(cell + e)] - self.phi[self._wrap(cell - e)]
+            normal = self._phi_gradient(cell)
         best, best_dot = -1, -2.0
         for j in range(1, self.lattice.q):
             nb = self._wrap(cell + self._c(j))
@@ -491,6 +523,8 @@ class SharpBoundary:
             k, second = self.hit[r, i] // 2, self.hit[r, i] % 2
             xw = [pf[a] + q * ci[a] for a in ti.static(range(self.dim))]
             uw = ti.Vector(sh.wall_velocity(self.par, k, xw))
+            if ti.static(self.slip):
+                uw = self._slip_velocity(f, p, ph, cell, k, uw)
             wall = -6.0 * self.w[i] * ci.dot(uw)
             out = self.st.post_at(f, self.ip, p, ph, i, cell)
             val = 0.0

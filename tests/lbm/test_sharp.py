@@ -97,3 +97,40 @@ def test_disk_blocks_the_links_through_its_circle_only():
         assert crossing(x, z) == pytest.approx(0.25)
     for x, z in [(0.0, 5.1), (-5.1, 0.0), (3.6, 3.6)]:  # radius >= 5.09
         assert crossing(x, z) >= 1.0
+
+
+def slip_channel(u_top: float, force: float, steps: int):
+    """D2Q9 channel between slip walls 8 cells apart at off-grid positions (sharp_channel's geometry),
+    periodic in x; returns the x-mean velocity profile over the fluid rows and the walls' x impulse."""
+    solver = LBMSolver((16, 14), lattice="D2Q9", nu=0.1, smagorinsky=None, body_force=(force, 0.0))
+    solver.force_box = None
+    bottom = 1.7
+    walls = np.stack([sh.halfspace((8.0, bottom), 0.0, 32.0, part=0),
+                      sh.halfspace((8.0, bottom + 8.0), np.pi, 32.0, part=1, velocity=(u_top, 0.0))])
+    walls[:, sh.P_LO + 1], walls[:, sh.P_HI + 1] = np.maximum(walls[:, sh.P_LO + 1], 1), np.minimum(
+        walls[:, sh.P_HI + 1], 13)
+    body = SharpBoundary(solver, 2, slip=True)
+    body.initialize(walls)
+    for _ in range(steps):
+        body.apply(walls, np.zeros((2, 3)))
+        solver.step()
+    return solver.velocity()[:, 2:10, 0].mean(axis=0), body.take_impulse()[:, 0]
+
+
+def test_slip_wall_takes_no_tangential_stress():
+    # a wall sliding along itself drags nothing (a no-slip wall drives Couette flow, sharp_channel)
+    profile, impulse = slip_channel(u_top=0.02, force=0.0, steps=400)
+    assert np.abs(profile).max() < 1e-6
+    assert np.abs(impulse).max() < 1e-6
+    # a body force accelerates the fluid between slip walls as a plug, du/dt = F / rho
+    profile, _ = slip_channel(u_top=0.0, force=1e-5, steps=400)
+    assert profile == pytest.approx(1e-5 * 400, rel=0.01)
+
+
+def test_slip_wall_needs_the_sharp_body():
+    from fidelity.lbm.physics import make_config
+
+    with pytest.raises(ValueError, match="wall='slip' needs the sharp body"):
+        make_config("cpu", wall="slip")
+    with pytest.raises(ValueError, match="unknown wall 'rough'"):
+        make_config("cpu", body="sharp", wall="rough")

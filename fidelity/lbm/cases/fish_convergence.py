@@ -120,10 +120,12 @@ def _agreement(name: str, got: dict, ref: dict) -> list[dict]:
 @register("fish_convergence")
 def convergence(quick: bool, out: Path, presets: str = "fine,refined,refined2", default: str = "refined",
                 controllers: str = "openloop60,baseline60,baseline150,bangbang", lattice: str = "D3Q19",
-                retraction: float = 0.0, bodies: str = "ib,sharp", nu: float = 1.0e-6) -> list[dict]:
+                retraction: float = 0.0, bodies: str = "ib,sharp", nu: float = 1.0e-6,
+                wall: str = "no_slip") -> list[dict]:
     """Rows of the module doc for each body boundary; quick: the open-loop commands only, D2Q9, presets
     fine and refined. `retraction`: the fish markers' retraction in near-body cells (LBMConfig.retraction,
-    immersed boundary only); `nu`: the fluid's kinematic viscosity (m^2/s)."""
+    immersed boundary only); `nu`: the fluid's kinematic viscosity (m^2/s); `wall`: the sharp body's wall
+    (LBMConfig.wall; the immersed boundary is always no-slip)."""
     if quick:
         presets, controllers, lattice = "fine,refined", "openloop60", "D2Q9"
     names, ctrls = presets.split(","), controllers.split(",")
@@ -135,13 +137,15 @@ def convergence(quick: bool, out: Path, presets: str = "fine,refined,refined2", 
         results = {}
         for ctrl in ctrls:
             for name in names:
-                h = episode(name, ctrl, lattice, retraction=retraction, body=body, nu=nu)
+                extra = {"wall": wall} if body == "sharp" else {}
+                h = episode(name, ctrl, lattice, retraction=retraction, body=body, nu=nu, **extra)
                 write_history(Path(out) / f"fish_convergence_{body}_{name}_{ctrl}_r{retraction:g}.csv",
                               {"t_s": h["t"], "x_m": h["com"][:, 0], "y_m": h["com"][:, 1],
                                "vx_m_s": h["com_vel"][:, 0], "vy_m_s": h["com_vel"][:, 1],
                                "heading_rad": h["heading"]})
                 results[name, ctrl] = metrics(h, CONTROLLERS[ctrl])
         tag = f"{lattice} {body}" + ("" if nu == 1.0e-6 else f" nu={nu:g}")
+        tag += " slip" if body == "sharp" and wall == "slip" else ""
         for ctrl in ctrls:
             for name in names:
                 uniform = [u for u in names if levels[u] == 1 and math.isclose(spacing[u], spacing[name])]

@@ -225,12 +225,12 @@ def sharp_towed(quick: bool, out: Path, resolution: int | None = None,
 
 # ------------------------------------------------------------------------------------- added mass
 def oscillating_force(body: str, radius: float, n: int, nu: float, period: int, amplitude: float,
-                      periods: int) -> tuple[float, float, np.ndarray]:
+                      periods: int, slip: bool = False) -> tuple[float, float, np.ndarray]:
     """A sphere or disk (`body`) of `radius` cells near the centre of a periodic n^3 box (off the grid's
     nodes; the disk's plane midway between two lattice planes), its position y = A s(t) sin(omega t)
     (A = `amplitude` cells, `period` steps; s = sin^2(pi t / 2T) ramps it up over the first period, then
     1); the fluid's force F_y per step, fitted over the later periods as F = -m a - c v: returns (m, c,
-    the F history)."""
+    the F history). `slip`: a free-slip wall (SharpBoundary)."""
     solver = LBMSolver((n, n, n), lattice="D3Q19", nu=nu, collision="regularized", smagorinsky=0.1)
     solver.force_box = None
     centre = np.array([0.5 * n + 0.23, 0.5 * n + 0.5, 0.5 * n + 0.37])
@@ -244,7 +244,7 @@ def oscillating_force(body: str, radius: float, n: int, nu: float, period: int, 
         return (sh.sphere(at, radius, velocity=velocity) if body == "sphere" else
                 sh.disk(at, radius, velocity=velocity))[None]
 
-    sharp = SharpBoundary(solver, 1)
+    sharp = SharpBoundary(solver, 1, slip=slip)
     sharp.initialize(piece(0.0))
     steps = periods * period
     force = np.empty(steps)
@@ -262,22 +262,25 @@ def oscillating_force(body: str, radius: float, n: int, nu: float, period: int, 
 
 
 @register("sharp_added_mass")
-def sharp_added_mass(quick: bool, out: Path, radii: str | None = None) -> list[dict]:
+def sharp_added_mass(quick: bool, out: Path, radii: str | None = None, wall: str = "no_slip") -> list[dict]:
     """Sphere and disk added mass (module doc) at two radii (cells; quick: 4, 6; full: 6, 10; `radii`:
     comma-separated) in periodic boxes 8 radii wide: each against its reference, and the first-order
     extrapolation of the two (the excess of an unresolved Stokes layer falls like 1 / radius) against 1.
     Period 2000 steps (the box's sound crosses it in n / c_s <= 139 steps), amplitude 0.3 cells (the disk
-    stays between two lattice planes: no node changes sides), two periods fitted after the ramp."""
+    stays between two lattice planes: no node changes sides), two periods fitted after the ramp. `wall`:
+    "no_slip" or "slip" (SharpBoundary)."""
     sizes = [float(r) for r in (radii or ("4,6" if quick else "6,10")).split(",")]
     period, amplitude, periods, nu = 2000, 0.3, 3, 1.0e-5
     omega = 2.0 * math.pi / period
     delta = math.sqrt(2.0 * nu / omega)  # the Stokes layer, 0.08 cells
+    label = ", slip wall" if wall == "slip" else ""
     rows = []
     for body in ("sphere", "disk"):
         ratios = []
         for radius in sizes:
             n = int(8 * math.ceil(8.0 * radius / 8))
-            mass, damping, force = oscillating_force(body, radius, n, nu, period, amplitude, periods)
+            mass, damping, force = oscillating_force(body, radius, n, nu, period, amplitude, periods,
+                                                     slip=wall == "slip")
             if body == "sphere":
                 ref = 2.0 / 3.0 * math.pi * radius**3 * (1.0 + 4.5 * delta / radius)
                 theory = "Stokes oscillating sphere, (2/3) pi R^3 (1 + 9 delta / 2R)"
@@ -285,16 +288,16 @@ def sharp_added_mass(quick: bool, out: Path, radii: str | None = None) -> list[d
                 ref = 8.0 / 3.0 * radius**3
                 theory = "potential flow, (8/3) rho a^3"
             ratios.append(mass / ref)
-            write_history(Path(out) / f"sharp_added_mass_{body}_r{radius:g}.csv",
+            write_history(Path(out) / f"sharp_added_mass_{body}_r{radius:g}_{wall}.csv",
                           {"step": np.arange(len(force)), "F_y": force})
             note = (f"{theory}; box {n}^3 periodic, period {period} steps, amplitude {amplitude:g} cells, "
                     f"nu {nu:g} (Stokes layer {delta:.2f} cells); excess x radius "
                     f"{(mass / ref - 1) * radius:.2f} cells; fitted damping {damping:.4g}")
             rows.append(row("sharp_added_mass", f"added mass of an oscillating {body}, radius {radius:g} "
-                            "cells", ref, mass, tol=0.05, note=note))
+                            f"cells{label}", ref, mass, tol=0.05, note=note))
         (r1, r2), (m1, m2) = sizes[-2:], ratios[-2:]
         limit = (r2 * m2 - r1 * m1) / (r2 - r1)
         rows.append(row("sharp_added_mass", f"{body} added mass / reference extrapolated to an infinite "
-                        f"radius (first order, radii {r1:g}, {r2:g})", 1.0, limit, tol=0.05,
+                        f"radius (first order, radii {r1:g}, {r2:g}){label}", 1.0, limit, tol=0.05,
                         note=f"ratios {m1:.4f}, {m2:.4f}"))
     return rows

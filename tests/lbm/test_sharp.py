@@ -118,13 +118,11 @@ def slip_channel(u_top: float, force: float, steps: int):
 
 
 def test_slip_wall_takes_no_tangential_stress():
-    # a wall sliding along itself drags nothing (a no-slip wall drives Couette flow, sharp_channel)
-    profile, impulse = slip_channel(u_top=0.02, force=0.0, steps=400)
-    assert np.abs(profile).max() < 1e-6
-    assert np.abs(impulse).max() < 1e-6
-    # a body force accelerates the fluid between slip walls as a plug, du/dt = F / rho
-    profile, _ = slip_channel(u_top=0.0, force=1e-5, steps=400)
+    # between slip walls, one sliding along itself (a no-slip one drives Couette flow, sharp_channel), a
+    # body force accelerates the fluid as a plug, du/dt = F / rho, and the walls take no x force
+    profile, impulse = slip_channel(u_top=0.02, force=1e-5, steps=400)
     assert profile == pytest.approx(1e-5 * 400, rel=0.01)
+    assert np.abs(impulse).max() < 1e-6
 
 
 def test_slip_wall_needs_the_sharp_body():

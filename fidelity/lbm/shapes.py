@@ -202,12 +202,7 @@ def piece_phi(par: ti.template(), table: ti.template(), k, p):
 @ti.func
 def body_phi(par: ti.template(), table: ti.template(), n, p):
     """(phi, piece) of the body at p: the minimum over its n pieces and the piece that gives it."""
-    best, arg = FAR, -1
-    for k in range(n):
-        v = piece_phi(par, table, k, p)
-        if v < best:
-            best, arg = v, k
-    return best, arg
+    return masked_phi(par, table, n, p, -1)  # every bit set
 
 
 @ti.func

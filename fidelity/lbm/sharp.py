@@ -239,13 +239,20 @@ class SharpBoundary:
         return g
 
     @ti.func
+    def _plate_normal(self, k):
+        """Plate k's unit normal towards its + side (local +y)."""
+        n = ti.Vector.zero(ti.f32, self.dim)
+        n[0], n[1] = -self.par[k, sh.P_SIN], self.par[k, sh.P_COS]
+        return n
+
+    @ti.func
     def _slip_velocity(self, f: ti.template(), p, ph: ti.template(), cell, k, uw):
         """The velocity a slip wall imposes on the links of a band node: the wall's own (uw) along the
         skin's normal (phi's gradient at the node; a plate's own normal), the node's fluid velocity
         along the skin, so that the wall takes no tangential stress."""
         normal = ti.Vector.zero(ti.f32, self.dim)
         if ti.cast(self.par[k, sh.P_KIND], ti.i32) == sh.PLATE:
-            normal[0], normal[1] = -self.par[k, sh.P_SIN], self.par[k, sh.P_COS]
+            normal = self._plate_normal(k)
         else:
             normal = self._phi_gradient(cell)
         res = uw
@@ -428,7 +435,7 @@ class SharpBoundary:
                 if ti.cast(self.par[j, sh.P_KIND], ti.i32) == sh.PLATE and sh.plate_side(self.par, j, pf) > 0:
                     k = j
             sign = ti.select(sh.plate_side(self.par, k, pf) == 1, 1.0, -1.0)
-            normal[0], normal[1] = -sign * self.par[k, sh.P_SIN], sign * self.par[k, sh.P_COS]
+            normal = sign * self._plate_normal(k)
         else:
             normal = self._phi_gradient(cell)
         best, best_dot = -1, -2.0

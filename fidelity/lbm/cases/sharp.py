@@ -269,6 +269,8 @@ def sharp_added_mass(quick: bool, out: Path, radii: str | None = None, wall: str
     Period 2000 steps (the box's sound crosses it in n / c_s <= 139 steps), amplitude 0.3 cells (the disk
     stays between two lattice planes: no node changes sides), two periods fitted after the ramp. `wall`:
     "no_slip" or "slip" (SharpBoundary)."""
+    if wall not in ("no_slip", "slip"):
+        raise ValueError(f"unknown wall {wall!r}; choose 'no_slip' or 'slip'")
     sizes = [float(r) for r in (radii or ("4,6" if quick else "6,10")).split(",")]
     period, amplitude, periods, nu = 2000, 0.3, 3, 1.0e-5
     omega = 2.0 * math.pi / period

@@ -15,7 +15,9 @@ from training.pretrain import main as pretrain
 from transfer import replay
 from transfer.finetune import main as finetune
 
-TINY_LBM = ["--lbm", "dx=0.04", "--lbm", "window=[0.8,0.8]", "--lbm", "sponge=0.08"]
+# a 2-D section on a coarse grid: the fine-tuning machinery, not the fluid, is under test here (the D3Q19
+# kernels took 170 s of compiling from a cold cache; the env's 3-D contract is tests/lbm/test_physics.py's)
+TINY_LBM = ["--lattice", "D2Q9", "--lbm", "dx=0.04", "--lbm", "window=[0.8,0.8]", "--lbm", "sponge=0.08"]
 
 
 def write_yaml(path, doc):
@@ -44,7 +46,7 @@ def test_finetune_on_a_tiny_lbm_grid_then_resume(tmp_path, pretrained, capsys):
     printed = capsys.readouterr().out
     assert "carried 150 pretraining transitions over" in printed and "timing: one control step" in printed
     cfg = yaml.safe_load((out / "config.yaml").read_text())
-    assert cfg["env"] == {"sim": "lbm", "dx": 0.04, "window": [0.8, 0.8], "sponge": 0.08}
+    assert cfg["env"] == {"sim": "lbm", "lattice": "D2Q9", "dx": 0.04, "window": [0.8, 0.8], "sponge": 0.08}
     provenance = cfg["finetune"]
     assert provenance["init"] == str(pretrained / "model.zip") and provenance["init_steps"] == 300
     assert provenance["init_env"] == {"sim": "mujoco"} and provenance["buffer"] == 0.5

@@ -24,10 +24,15 @@ that the step will stream (the stepper's `post_at` / `store_at` find them in eit
    (f post-collision, ib the opposite direction); where x - c_i is not a fluid node on the same side
    (thin gaps, both sides of a plate) q < 1/2 falls back to plain bounce-back (as waLBerla's CurvedLinear).
    All values are computed before any is written. With `slip`, u_w is the wall's velocity along the
-   skin's normal and the node's own fluid velocity along the skin (a free-slip wall: no tangential
-   stress). No-slip walls carry a layer of fluid about 0.8 cells thick where the Stokes layer is thinner
-   than a cell (water on every preset), which makes an oscillating body's added mass too large by about 5
-   cells / R (docs/validation.md, `sharp_added_mass`); the slip wall is the model for that limit.
+   skin's normal and the node's fluid velocity along the skin (a free-slip wall: no tangential stress);
+   that velocity is the mean of this step's and the last one's, extrapolated by half a step (0.75 u_n +
+   0.5 u_n-1 - 0.25 u_n-2: exact for a velocity linear in time, blind to a period-2 one). With the
+   node's velocity of the step alone, the odd-even mode that the collision carries at tau -> 1/2 fed back
+   through the wall and grew (a sphere held in an oscillating stream, D3Q19, nu = 1e-5, diverged).
+   No-slip walls carry a layer of fluid about 0.8 (D2Q9) to 1.4 (D3Q19) cells thick where the Stokes
+   layer is thinner than a cell (water on every preset): an oscillating sphere's added mass is too large
+   by about 5.5 cells / R; with the slip wall the excess falls like 1 / R^2 (docs/validation.md,
+   `sharp_added_mass`). A plate's edge acts about a cell further out with either wall.
 5. The momentum exchanged, per link, in its conservative form
        F = c_i (g_i + g_ib)
    with the shifted populations g = f - w: the pressure about the rest state (the rest pressure sums to
@@ -113,6 +118,11 @@ class SharpBoundary:
         self.ip.from_numpy(solver._ip)
         self.w = ti.field(ti.f32, q)
         self.w.from_numpy(self.lattice.w.astype(np.float32))
+        if self.slip:  # the fluid velocity of each band node at its last step (slip wall, module doc)
+            self.slip_u = ti.Vector.field(self.dim, ti.f32, shape)
+            self.slip_mean = ti.Vector.field(self.dim, ti.f32, shape)  # and the mean of its last two
+            self.slip_gen = ti.field(ti.i32, shape)  # the classification that wrote them
+            self.slip_wall = ti.Vector.field(self.dim, ti.f32, cap)  # per band node, this step
         self._host = np.zeros((MAX_PIECES + self.n_parts + 1, sh.NPP), np.float32)  # one upload
         self.gen = 1
         self.counts = (0, 0, 0)
@@ -155,6 +165,8 @@ class SharpBoundary:
         if off.any():
             for field in (self.mark, self.side):
                 self._shifted(field, off)
+            if self.slip:  # the last velocities belong to other cells now: this step's alone next
+                self.slip_gen.fill(0)
 
     def solid_mass_momentum(self) -> tuple[float, np.ndarray]:
         """Mass and momentum (dim,) held by the solid nodes now (lattice units): not fluid, so subtract them
@@ -246,10 +258,27 @@ class SharpBoundary:
         return n
 
     @ti.func
-    def _slip_velocity(self, f: ti.template(), p, ph: ti.template(), cell, k, uw):
-        """The velocity a slip wall imposes on the links of a band node: the wall's own (uw) along the
-        skin's normal (phi's gradient at the node; a plate's own normal), the node's fluid velocity
-        along the skin, so that the wall takes no tangential stress."""
+    def _slip_average(self, f: ti.template(), p, ph: ti.template(), gen, r):
+        """The r-th band node's fluid velocity for the slip wall (module doc) into slip_wall[r]: the mean
+        m_n of this step's and the last step's, plus half its change (1.5 m_n - 0.5 m_n-1); a node that was
+        not in the band at the last step (or the step before) uses this step's velocity for those."""
+        cell = self._cell(0, r)
+        drho, j = self._moments(f, p, ph, cell)
+        u = j / (1.0 + drho)
+        mean, wall = u, u
+        if self.slip_gen[cell] == gen - 1:
+            mean = 0.5 * (u + self.slip_u[cell])
+            wall = 1.5 * mean - 0.5 * self.slip_mean[cell]
+        self.slip_wall[r] = wall
+        self.slip_u[cell] = u
+        self.slip_mean[cell] = mean
+        self.slip_gen[cell] = gen
+
+    @ti.func
+    def _slip_velocity(self, cell, k, uw, r):
+        """The velocity a slip wall imposes on the links of the r-th band node: the wall's own (uw) along
+        the skin's normal (phi's gradient at the node; a plate's own normal), the node's fluid velocity
+        (slip_wall) along the skin, so that the wall takes no tangential stress."""
         normal = ti.Vector.zero(ti.f32, self.dim)
         if ti.cast(self.par[k, sh.P_KIND], ti.i32) == sh.PLATE:
             normal = self._plate_normal(k)
@@ -259,8 +288,7 @@ class SharpBoundary:
         size = normal.norm()
         if size > 1e-6:
             normal /= size
-            drho, j = self._moments(f, p, ph, cell)
-            rel = j / (1.0 + drho) - uw
+            rel = self.slip_wall[r] - uw
             res = uw + rel - rel.dot(normal) * normal
         return res
 
@@ -414,6 +442,9 @@ class SharpBoundary:
         if book != 0:
             for r, i in ti.ndrange(self._listed(0), (1, self.lattice.q)):
                 self._link(gen, r, i)
+            if ti.static(self.slip):
+                for r in range(self._listed(0)):
+                    self._slip_average(f, p, ph, gen, r)
             for r, i in ti.ndrange(self._listed(0), (1, self.lattice.q)):
                 self._bounce(f, p, ph, r, i)
             for r, i in ti.ndrange(self._listed(0), (1, self.lattice.q)):
@@ -531,7 +562,7 @@ class SharpBoundary:
             xw = [pf[a] + q * ci[a] for a in ti.static(range(self.dim))]
             uw = ti.Vector(sh.wall_velocity(self.par, k, xw))
             if ti.static(self.slip):
-                uw = self._slip_velocity(f, p, ph, cell, k, uw)
+                uw = self._slip_velocity(cell, k, uw, r)
             wall = -6.0 * self.w[i] * ci.dot(uw)
             out = self.st.post_at(f, self.ip, p, ph, i, cell)
             val = 0.0

@@ -14,7 +14,10 @@ Lattice units inside; SI where a benchmark is in SI (Schäfer–Turek). Cases:
   periodic D3Q19 box, far below the box's acoustic frequency (incompressible) and at a small amplitude
   (linear): the in-phase part of the force against the sphere's exact oscillating Stokes flow (Landau &
   Lifshitz, Fluid Mechanics §24: m_a (1 + 9 delta / 2R), delta = sqrt(2 nu / omega) the Stokes layer)
-  and the disk's potential-flow (8/3) rho a^3 (the Stokes layer 1 % of the radius or less for both).
+  and the disk's potential-flow (8/3) rho a^3 (the Stokes layer 1 % of the radius or less for both); with
+  the slip wall the sphere's reference is potential flow's (2/3) pi rho R^3.
+- `sharp_stokes`: steady Stokes drag of a sphere in a periodic cubic array (body-force driven, Re < 0.01)
+  against Hasimoto's factor: the 3-D no-slip wall where the flow is resolved.
 """
 
 from __future__ import annotations
@@ -283,9 +286,12 @@ def sharp_added_mass(quick: bool, out: Path, radii: str | None = None, wall: str
             n = int(8 * math.ceil(8.0 * radius / 8))
             mass, damping, force = oscillating_force(body, radius, n, nu, period, amplitude, periods,
                                                      slip=wall == "slip")
-            if body == "sphere":
+            if body == "sphere" and wall == "no_slip":
                 ref = 2.0 / 3.0 * math.pi * radius**3 * (1.0 + 4.5 * delta / radius)
                 theory = "Stokes oscillating sphere, (2/3) pi R^3 (1 + 9 delta / 2R)"
+            elif body == "sphere":  # a free-slip wall has no Stokes layer
+                ref = 2.0 / 3.0 * math.pi * radius**3
+                theory = "potential flow, (2/3) pi rho R^3 (free slip: no Stokes layer)"
             else:
                 ref = 8.0 / 3.0 * radius**3
                 theory = "potential flow, (8/3) rho a^3"
@@ -302,4 +308,51 @@ def sharp_added_mass(quick: bool, out: Path, radii: str | None = None, wall: str
         rows.append(row("sharp_added_mass", f"{body} added mass / reference extrapolated to an infinite "
                         f"radius (first order, radii {r1:g}, {r2:g}){label}", 1.0, limit, tol=0.05,
                         note=f"ratios {m1:.4f}, {m2:.4f}"))
+    return rows
+
+
+# ------------------------------------------------------------------------------------- Stokes drag
+def hasimoto_factor(concentration: float) -> float:
+    """Drag of a sphere in a simple cubic array over Stokes' 6 pi mu R U, at solid volume fraction c
+    (Hasimoto 1959, JFM 5:317; Zick & Homsy 1982, JFM 115:13 agree to 0.1 % below c = 0.03)."""
+    c = concentration
+    return 1.0 / (1.0 - 1.7601 * c ** (1.0 / 3.0) + c - 1.5593 * c**2)
+
+
+def stokes_drag(radius: float, nu: float = 0.1, g: float = 1.0e-6) -> tuple[float, float]:
+    """A sphere held in a periodic box 8 radii wide (D3Q19, off the grid's nodes), the fluid driven by a
+    body force g (lattice units) until steady (20 of the slowest mode's decay times, n^2 / 4 pi^2 nu):
+    returns (F / (6 pi rho nu R U), the concentration), U the fluid's mean velocity over the box."""
+    n = int(8 * math.ceil(8.0 * radius / 8))
+    solver = LBMSolver((n, n, n), lattice="D3Q19", nu=nu, collision="regularized", smagorinsky=None,
+                       body_force=(0.0, g, 0.0))
+    solver.force_box = None
+    centre = np.array([0.5 * n + 0.23, 0.5 * n + 0.5, 0.5 * n + 0.37])
+    piece = sh.sphere(centre, radius)[None]
+    body = SharpBoundary(solver, 1)
+    body.initialize(piece)
+    steps, every = int(20 * n * n / (4 * math.pi**2 * nu)), 100
+    for k in range(steps):
+        if k == steps - every:
+            body.take_impulse()
+        body.apply(piece, piece[:, sh.P_O: sh.P_O + 3])
+        solver.step()
+    force = body.take_impulse()[0, 1] / every
+    x = np.indices((n, n, n)).astype(float)
+    solid = sum((x[a] - centre[a]) ** 2 for a in range(3)) < radius**2
+    mean_u = float(solver.velocity()[..., 1][~solid].sum()) / n**3
+    return force / (6.0 * math.pi * nu * radius * mean_u), 4.0 / 3.0 * math.pi * radius**3 / n**3
+
+
+@register("sharp_stokes")
+def sharp_stokes(quick: bool, out: Path, radii: str | None = None) -> list[dict]:
+    """Steady Stokes drag of a sharp sphere in a periodic cubic array (module doc of `stokes_drag`) against
+    Hasimoto's factor, at radii 4 (quick) or 4, 6 cells: the 3-D no-slip wall in steady viscous flow."""
+    rows = []
+    for radius in [float(r) for r in (radii or ("4" if quick else "4,6")).split(",")]:
+        factor, c = stokes_drag(radius)
+        ref = hasimoto_factor(c)
+        rows.append(row("sharp_stokes", f"drag / 6 pi mu R U of a sphere in a cubic array, R = {radius:g} "
+                        f"cells (c = {c:.4f})", ref, factor, tol=0.02,
+                        note="Hasimoto 1959 / Zick & Homsy 1982; D3Q19 regularized, nu 0.1, Re < 0.01"))
     return rows

@@ -15,7 +15,7 @@ DEMO_FT := $(DEMO)/finetune
 # pytest worker processes: the suite's time is mostly Taichi compiling kernels, one core per process
 TEST_WORKERS ?= 2
 
-.PHONY: setup demo test lint bench clean
+.PHONY: setup demo test test-slow lint bench clean
 
 setup: $(VENV)/.installed
 
@@ -50,7 +50,11 @@ demo: setup
 
 test: setup
 	$(PY) -m ruff check .
-	$(PY) -m pytest -n $(TEST_WORKERS) --dist loadfile
+	$(PY) -m pytest -n $(TEST_WORKERS) --dist loadfile -m "not slow"
+
+# the 3-D twins of 2-D checks and the longest validation cases (CI runs them after `make test`)
+test-slow: setup
+	$(PY) -m pytest -n $(TEST_WORKERS) --dist loadfile -m slow
 
 bench: setup
 	$(PY) bench/env_speed.py

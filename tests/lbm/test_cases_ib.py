@@ -4,6 +4,7 @@ justification of each quick tolerance is in the case module)."""
 import csv
 
 import numpy as np
+import pytest
 
 from fidelity.lbm import runtime
 from fidelity.lbm.cases import cylinder, sphere, towed
@@ -26,6 +27,7 @@ def test_cylinder_quick_records_history_and_matches_scaled_reference(tmp_path):
     assert np.all(np.diff(data[:, 0]) > 0)
 
 
+@pytest.mark.slow
 def test_towed_cylinder_quick_matches_fixed(tmp_path):
     rows = towed.run(quick=True, out=tmp_path)
     assert rows[0]["passed"], rows
@@ -39,6 +41,7 @@ def test_sphere_quick(tmp_path):
     assert rows[0]["passed"], rows
 
 
+@pytest.mark.slow
 def test_sphere_refined_quick_matches_uniform(tmp_path):
     rows = sphere.run_refined(quick=True, out=tmp_path)
     assert len(rows) == 2 and all(r["passed"] for r in rows), rows

@@ -28,7 +28,8 @@ def _solver(shape):
     return solver
 
 
-@pytest.mark.parametrize("shape", [(16, 12), (16, 12, 6)], ids=["2d", "3d"])
+@pytest.mark.parametrize("shape", [(16, 12), pytest.param((16, 12, 6), marks=pytest.mark.slow)],
+                         ids=["2d", "3d"])
 def test_state_read_and_write_make_one_step(shape):
     """read_state + write_state on every cell is one regularized step (no force), in either in-place
     phase and on the faces (the ghosts beyond the free-slip z faces included); a hollow box leaves its

@@ -14,7 +14,8 @@ runtime.init("cpu")
 CASES = load_all()
 
 
-@pytest.mark.parametrize("name", ["sharp_channel", "sharp_cylinder", "sharp_towed"])
+@pytest.mark.parametrize("name", ["sharp_channel", "sharp_cylinder",
+                                  pytest.param("sharp_towed", marks=pytest.mark.slow)])
 def test_quick_case_passes(name, tmp_path):
     rows = CASES[name](quick=True, out=tmp_path)
     assert rows

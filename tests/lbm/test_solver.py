@@ -219,7 +219,8 @@ INPLACE_CASES = {
 }
 
 
-@pytest.mark.parametrize("case", sorted(INPLACE_CASES))
+@pytest.mark.parametrize("case", [pytest.param(c, marks=pytest.mark.slow) if c == "3d" else c
+                                  for c in sorted(INPLACE_CASES)])
 def test_inplace_streaming_matches_two_lattice(case, monkeypatch):
     """The in-place (AA) scheme gives the two-lattice sweep's flow to fp32 round-off in both of its storage
     phases: populations (hence density, velocity, momentum), the IB's unforced moments, and a window shift

@@ -207,6 +207,19 @@ class LBMSolver:
         self._stepper.write_state_faces(self._f, self.state, self._ip, self._fp, self._p, self._phase, slot,
                                         x_end)
 
+    def set_body_force(self, body_force) -> None:
+        """Change the constant force density (lattice units, dim values) of a solver built with one."""
+        if self.body_force is None:
+            raise ValueError("this solver was built without a body force; pass body_force=(0, ...) to "
+                             "LBMSolver to change it later")
+        force = tuple(float(v) for v in body_force)
+        if len(force) != self.dim:
+            raise ValueError(f"body_force needs {self.dim} components, got {body_force}")
+        self.body_force = force
+        fp = self._fp.to_numpy()
+        fp[st.F_BODY: st.F_BODY + self.dim] = force
+        self._fp.from_numpy(fp)
+
     def initialize(self, rho: np.ndarray | float = 1.0, vel: np.ndarray | None = None) -> None:
         """Set every cell to the equilibrium of density rho (scalar or array of `shape`) and velocity vel
         (array shape + (dim,), default 0); `steps` keeps counting."""

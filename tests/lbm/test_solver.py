@@ -362,3 +362,19 @@ def test_auto_arch_falls_back_to_the_cpu_without_crashing():
     done = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=120)
     assert done.returncode == 0, done.stderr[-2000:]
     assert done.stdout.split()[-1] in ("x64", "arm64", "cuda", "vulkan", "metal")
+
+
+def test_body_force_can_change_between_steps():
+    # uniform force density F in a periodic box adds F to the momentum density each step (Guo), so the
+    # velocity read after 10 steps with F = 1e-5 switched on after 5 at rest is that of 9.5 steps (the
+    # readout is the last step's Guo velocity, half a step of force included)
+    solver = LBMSolver((16, 8), lattice="D2Q9", nu=0.05, body_force=(0.0, 0.0))
+    solver.step(5)
+    solver.set_body_force((1e-5, 0.0))
+    solver.step(10)
+    u = solver.velocity()
+    assert u[..., 0] == pytest.approx(9.5e-5, rel=1e-4) and np.abs(u[..., 1]).max() < 1e-12
+    with pytest.raises(ValueError, match="needs 2 components"):
+        solver.set_body_force((1.0, 0.0, 0.0))
+    with pytest.raises(ValueError, match="built without a body force"):
+        LBMSolver((16, 8), lattice="D2Q9", nu=0.05).set_body_force((1e-5, 0.0))

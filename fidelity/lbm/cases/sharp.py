@@ -45,6 +45,21 @@ TOLERANCE, QUICK_RINGING = {10: 0.045, 20: 0.014}, 0.01
 Q_BOTTOM = 0.3  # the bottom wall lies this far below the first fluid node (cells)
 
 
+_CHANNEL_GRIDS: dict[int, tuple[LBMSolver, SharpBoundary]] = {}
+
+
+def _channel_grid(h: int) -> tuple[LBMSolver, SharpBoundary]:
+    """The solver and boundary of the channel of height h, made once per process: every SharpBoundary
+    compiles its own kernels (seconds), and the channel runs of one height differ only in their walls and
+    force, which `channel` sets anew."""
+    if h not in _CHANNEL_GRIDS:
+        solver = LBMSolver((16, h + 6), lattice="D2Q9", nu=CHANNEL_NU, collision="regularized",
+                           smagorinsky=None, body_force=(0.0, 0.0))
+        solver.force_box = None
+        _CHANNEL_GRIDS[h] = solver, SharpBoundary(solver, 2)
+    return _CHANNEL_GRIDS[h]
+
+
 def channel(h: int, u_top: float = 0.0, force: float = 0.0, plate: bool = False,
             steps: int | None = None) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
     """Steady flow between sharp walls H = h cells apart (module doc), 16 cells long; returns the node
@@ -53,9 +68,9 @@ def channel(h: int, u_top: float = 0.0, force: float = 0.0, plate: bool = False,
     ny, length = h + 6, 16
     bottom = 2.0 - Q_BOTTOM
     top = bottom + h
-    solver = LBMSolver((length, ny), lattice="D2Q9", nu=CHANNEL_NU, collision="regularized", smagorinsky=None,
-                       body_force=(force, 0.0))
-    solver.force_box = None
+    solver, body = _channel_grid(h)
+    solver.set_body_force((force, 0.0))
+    solver.initialize()
     extent = 2.0 * length
     pieces = [sh.halfspace((0.5 * length, bottom), 0.0, extent, part=0),
               sh.halfspace((0.5 * length, top), math.pi, extent, part=1, velocity=(u_top, 0.0))]
@@ -66,8 +81,8 @@ def channel(h: int, u_top: float = 0.0, force: float = 0.0, plate: bool = False,
         pieces.append(sh.plate((8.3, bottom - 1.0), 0.5 * math.pi, 0.0, h + 2.0, 0.0, 0.0, s0=h + 2.0,
                                part=0))
     pieces = np.stack(pieces)
-    body = SharpBoundary(solver, 2)
     body.initialize(pieces)
+    body.take_impulse()
     steps = steps or int(3 * h * h / CHANNEL_NU)
     refs = np.zeros((2, 3))
     for k in range(steps):

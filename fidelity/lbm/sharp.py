@@ -31,7 +31,7 @@ that the step will stream (the stepper's `post_at` / `store_at` find them in eit
    through the wall and grew (a sphere held in an oscillating stream, D3Q19, nu = 1e-5, diverged).
    No-slip walls carry a layer of fluid about 0.8 (D2Q9) to 1.4 (D3Q19) cells thick where the Stokes
    layer is thinner than a cell (water on every preset): an oscillating sphere's added mass is too large
-   by about 5.5 cells / R; with the slip wall the excess falls like 1 / R^2 (docs/validation.md,
+   by about 5.5 cells / R; with the slip wall the excess falls at order 1.4-1.5 (docs/validation.md,
    `sharp_added_mass`). A plate's edge acts about a cell further out with either wall.
 5. The momentum exchanged, per link, in its conservative form
        F = c_i (g_i + g_ib)

@@ -7,6 +7,7 @@ from fidelity.lbm import runtime
 from fidelity.lbm import shapes as sh
 from fidelity.lbm.boundary import Boundaries
 from fidelity.lbm.cases import load_all
+from fidelity.lbm.cases.sharp import channel
 from fidelity.lbm.sharp import SharpBoundary, SharpBoundaryError
 from fidelity.lbm.solver import LBMSolver
 
@@ -100,33 +101,15 @@ def test_disk_blocks_the_links_through_its_circle_only():
         assert crossing(x, z) >= 1.0
 
 
-def slip_channel(u_top: float, force: float, steps: int):
-    """D2Q9 channel between slip walls 8 cells apart at off-grid positions (sharp_channel's geometry),
-    periodic in x; returns the x-mean velocity profile over the fluid rows and the walls' x impulse."""
-    solver = LBMSolver((16, 14), lattice="D2Q9", nu=0.1, smagorinsky=None, body_force=(force, 0.0))
-    solver.force_box = None
-    bottom = 1.7
-    walls = np.stack([sh.halfspace((8.0, bottom), 0.0, 32.0, part=0),
-                      sh.halfspace((8.0, bottom + 8.0), np.pi, 32.0, part=1, velocity=(u_top, 0.0))])
-    walls[:, sh.P_LO + 1], walls[:, sh.P_HI + 1] = np.maximum(walls[:, sh.P_LO + 1], 1), np.minimum(
-        walls[:, sh.P_HI + 1], 13)
-    body = SharpBoundary(solver, 2, slip=True)
-    body.initialize(walls)
-    for _ in range(steps):
-        body.apply(walls, np.zeros((2, 3)))
-        solver.step()
-    return solver.velocity()[:, 2:10, 0].mean(axis=0), body.take_impulse()[:, 0]
-
-
 def test_slip_wall_takes_no_tangential_stress():
-    # between slip walls, one sliding along itself (a no-slip one drives Couette flow, sharp_channel), a
-    # body force accelerates the fluid as a plug, du/dt = F / rho, and the walls take no x force but that
-    # of the first two steps, when the wall's velocity filter has no history yet (measured: 1.3e-5, the
-    # same after 100, 400 and 800 steps; 2.5e-5 of the body force's impulse on the 8 x 16 fluid cells)
-    steps, force = 400, 1e-5
-    profile, impulse = slip_channel(u_top=0.02, force=force, steps=steps)
-    assert profile == pytest.approx(force * steps, rel=0.01)
-    assert np.abs(impulse).max() < 1e-4 * force * 8 * 16 * steps
+    # sharp_channel's geometry with slip walls, the top one sliding along itself (a no-slip one drives
+    # Couette flow): a body force accelerates the fluid as a plug, du/dt = F / rho, and the walls take no x
+    # force (measured over the last 100 of 400 steps: 1e-9 per step against the drive's 1.3e-3; the first
+    # two steps, before the wall's velocity filter has a history, take 1.3e-5 in all)
+    steps, force, h = 400, 1e-5, 8
+    _, u, exact, wall_force = channel(h, u_top=0.02, force=force, steps=steps, slip=True)
+    assert u[np.isfinite(exact)] == pytest.approx(force * steps, rel=0.01)
+    assert np.abs(wall_force).max() < 1e-5 * force * 16 * h
 
 
 def test_slip_wall_needs_the_sharp_body():

@@ -45,30 +45,31 @@ TOLERANCE, QUICK_RINGING = {10: 0.045, 20: 0.014}, 0.01
 Q_BOTTOM = 0.3  # the bottom wall lies this far below the first fluid node (cells)
 
 
-_CHANNEL_GRIDS: dict[int, tuple[LBMSolver, SharpBoundary]] = {}
+_CHANNEL_GRIDS: dict[tuple[int, bool], tuple[LBMSolver, SharpBoundary]] = {}
 
 
-def _channel_grid(h: int) -> tuple[LBMSolver, SharpBoundary]:
-    """The solver and boundary of the channel of height h, made once per process: every SharpBoundary
-    compiles its own kernels (seconds), and the channel runs of one height differ only in their walls and
-    force, which `channel` sets anew."""
-    if h not in _CHANNEL_GRIDS:
+def _channel_grid(h: int, slip: bool) -> tuple[LBMSolver, SharpBoundary]:
+    """The solver and boundary of the channel of height h, made once per process and wall: every
+    SharpBoundary compiles its own kernels (seconds), and the channel runs of one height differ only in
+    their walls and force, which `channel` sets anew."""
+    if (h, slip) not in _CHANNEL_GRIDS:
         solver = LBMSolver((16, h + 6), lattice="D2Q9", nu=CHANNEL_NU, collision="regularized",
                            smagorinsky=None, body_force=(0.0, 0.0))
         solver.force_box = None
-        _CHANNEL_GRIDS[h] = solver, SharpBoundary(solver, 2)
-    return _CHANNEL_GRIDS[h]
+        _CHANNEL_GRIDS[h, slip] = solver, SharpBoundary(solver, 2, slip=slip)
+    return _CHANNEL_GRIDS[h, slip]
 
 
-def channel(h: int, u_top: float = 0.0, force: float = 0.0, plate: bool = False,
-            steps: int | None = None) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+def channel(h: int, u_top: float = 0.0, force: float = 0.0, plate: bool = False, steps: int | None = None,
+            slip: bool = False) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
     """Steady flow between sharp walls H = h cells apart (module doc), 16 cells long; returns the node
     heights y, the x-mean velocity profile u(y), the exact profile (nan outside the walls) and the x
-    force per step on each wall (bottom, top). `plate`: a plate across the channel at x = 8.3."""
+    force per step on each wall (bottom, top) over the last 100 steps. `plate`: a plate across the
+    channel at x = 8.3; `slip`: free-slip walls (SharpBoundary; the exact profile is then meaningless)."""
     ny, length = h + 6, 16
     bottom = 2.0 - Q_BOTTOM
     top = bottom + h
-    solver, body = _channel_grid(h)
+    solver, body = _channel_grid(h, slip)
     solver.set_body_force((force, 0.0))
     solver.initialize()
     extent = 2.0 * length
@@ -82,7 +83,6 @@ def channel(h: int, u_top: float = 0.0, force: float = 0.0, plate: bool = False,
                                part=0))
     pieces = np.stack(pieces)
     body.initialize(pieces)
-    body.take_impulse()
     steps = steps or int(3 * h * h / CHANNEL_NU)
     refs = np.zeros((2, 3))
     for k in range(steps):
@@ -242,16 +242,23 @@ def sharp_towed(quick: bool, out: Path, resolution: int | None = None,
 
 
 # ------------------------------------------------------------------------------------- added mass
-def oscillating_force(body: str, radius: float, n: int, nu: float, period: int, amplitude: float,
+def periodic_box(radius: float) -> tuple[int, np.ndarray]:
+    """The side n (cells, whole lanes of 8, at least 8 radii) of the periodic cube a body of `radius` sits
+    in, and the body's centre near the middle, off the grid's nodes (y midway between two planes)."""
+    n = int(8 * math.ceil(8.0 * radius / 8))
+    return n, np.array([0.5 * n + 0.23, 0.5 * n + 0.5, 0.5 * n + 0.37])
+
+
+def oscillating_force(body: str, radius: float, nu: float, period: int, amplitude: float,
                       periods: int, slip: bool = False) -> tuple[float, float, np.ndarray]:
-    """A sphere or disk (`body`) of `radius` cells near the centre of a periodic n^3 box (off the grid's
-    nodes; the disk's plane midway between two lattice planes), its position y = A s(t) sin(omega t)
+    """A sphere or disk (`body`) of `radius` cells in its periodic box (`periodic_box`; the disk's plane
+    midway between two lattice planes), its position y = A s(t) sin(omega t)
     (A = `amplitude` cells, `period` steps; s = sin^2(pi t / 2T) ramps it up over the first period, then
     1); the fluid's force F_y per step, fitted over the later periods as F = -m a - c v: returns (m, c,
     the F history). `slip`: a free-slip wall (SharpBoundary)."""
+    n, centre = periodic_box(radius)
     solver = LBMSolver((n, n, n), lattice="D3Q19", nu=nu, collision="regularized", smagorinsky=0.1)
     solver.force_box = None
-    centre = np.array([0.5 * n + 0.23, 0.5 * n + 0.5, 0.5 * n + 0.37])
     omega = 2.0 * math.pi / period
 
     def piece(t: float) -> np.ndarray:
@@ -298,8 +305,8 @@ def sharp_added_mass(quick: bool, out: Path, radii: str | None = None, wall: str
     for body in ("sphere", "disk"):
         ratios = []
         for radius in sizes:
-            n = int(8 * math.ceil(8.0 * radius / 8))
-            mass, damping, force = oscillating_force(body, radius, n, nu, period, amplitude, periods,
+            n = periodic_box(radius)[0]
+            mass, damping, force = oscillating_force(body, radius, nu, period, amplitude, periods,
                                                      slip=wall == "slip")
             if body == "sphere" and wall == "no_slip":
                 ref = 2.0 / 3.0 * math.pi * radius**3 * (1.0 + 4.5 * delta / radius)
@@ -338,11 +345,10 @@ def stokes_drag(radius: float, nu: float = 0.1, g: float = 1.0e-6) -> tuple[floa
     """A sphere held in a periodic box 8 radii wide (D3Q19, off the grid's nodes), the fluid driven by a
     body force g (lattice units) until steady (20 of the slowest mode's decay times, n^2 / 4 pi^2 nu):
     returns (F / (6 pi rho nu R U), the concentration), U the fluid's mean velocity over the box."""
-    n = int(8 * math.ceil(8.0 * radius / 8))
+    n, centre = periodic_box(radius)
     solver = LBMSolver((n, n, n), lattice="D3Q19", nu=nu, collision="regularized", smagorinsky=None,
                        body_force=(0.0, g, 0.0))
     solver.force_box = None
-    centre = np.array([0.5 * n + 0.23, 0.5 * n + 0.5, 0.5 * n + 0.37])
     piece = sh.sphere(centre, radius)[None]
     body = SharpBoundary(solver, 1)
     body.initialize(piece)

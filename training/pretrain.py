@@ -16,7 +16,6 @@ from __future__ import annotations
 
 import argparse
 import copy
-import platform
 import sys
 import time
 from dataclasses import dataclass
@@ -37,6 +36,7 @@ from training.runs import (
     save_model,
     start_run,
 )
+from training.versions import versions
 
 HPARAMS = Path(__file__).with_name("hparams.yaml")
 
@@ -121,17 +121,6 @@ def resolve_config(args: Args) -> dict:
     cfg, _ = preset_config(args.preset, args.config, args.total_steps, args.n_envs)
     return {"preset": args.preset, "seed": args.seed, "device": args.device,
             "env": {"sim": args.sim, **args.fidelity}, **cfg, "versions": versions()}
-
-
-def versions() -> dict:
-    import gymnasium
-    import mujoco
-    import stable_baselines3
-    import torch
-
-    versions = {"python": platform.python_version(), "mujoco": mujoco.__version__, "torch": torch.__version__,
-                "stable_baselines3": stable_baselines3.__version__, "gymnasium": gymnasium.__version__}
-    return {name: str(version) for name, version in versions.items()}
 
 
 def make_envs(cfg: dict, seed: int):

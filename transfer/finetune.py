@@ -39,8 +39,9 @@ from stable_baselines3 import SAC
 from fidelity.cli import add_fidelity_args, fidelity_options
 from models.controller import ControllerError, check_spaces
 from training.env import action_space, observation_space
-from training.pretrain import check_fidelity, load_presets, preset_config, train, versions
+from training.pretrain import check_fidelity, load_presets, preset_config, train
 from training.runs import RunError, latest_checkpoint, read_config, resume_config, start_run
+from training.versions import versions
 from transfer import replay
 
 

@@ -8,7 +8,9 @@ MuJoCo's fluid model is off; every physics step (0.004 s):
    markers along their velocities, applies multi-direct-forcing immersed boundary and streams/collides;
 4. the marker forces, averaged over the substeps, become a force and torque per link (skinning weights),
    plus the inertial feedback below, into `xfrc_applied`; MuJoCo integrates the links with the PD servo
-   (RK4, `mujoco_substeps` steps of physics_dt / mujoco_substeps, the wrench held).
+   (RK4, `mujoco_substeps` steps of physics_dt / mujoco_substeps, the wrench held). With
+   `coupling_intervals` n > 1 the physics step is cut into n intervals, each of 1/n of its finest LBM
+   steps and MuJoCo steps: the body moves (and is posed again) after each, on the wrench of that interval.
 
 Stability of the explicit coupling (neutrally buoyant links, DESIGN.md §3). The immersed boundary force
 contains the reaction of the fluid the body accelerates: that inside the skin (mass = the link's own,
@@ -93,7 +95,8 @@ class LBMConfig:
     kernel: str = "roma3"  # IB delta kernel
     retraction: float = 0.0  # near-body cells: the fish's markers lie this far inside its skin (fish_surface)
     added_mass: float = 2.0  # factor on the added mass rho pi (h + dx)^2 per length carried by each link
-    mujoco_substeps: int = 4  # MuJoCo RK4 steps per physics (coupling) step, fluid wrench held constant
+    mujoco_substeps: int = 4  # MuJoCo RK4 steps per physics step
+    coupling_intervals: int = 1  # body updates per physics step (each: mujoco_substeps / this, wrench held)
     check_every: int = 25  # LBM steps between divergence checks
     arch: str = "cpu"  # Taichi backend: "cpu", "auto", "cuda", ...
 
@@ -112,6 +115,9 @@ class LBMConfig:
             raise ValueError("dx and max_surface_speed must be > 0 and max_lattice_speed in (0, 0.4]")
         if self.mujoco_substeps < 1:
             raise ValueError(f"mujoco_substeps must be >= 1, got {self.mujoco_substeps}")
+        if self.coupling_intervals < 1 or self.mujoco_substeps % self.coupling_intervals:
+            raise ValueError(f"coupling_intervals must divide mujoco_substeps ({self.mujoco_substeps}), got "
+                             f"{self.coupling_intervals}")
         if self.added_mass < 0:
             raise ValueError(f"added_mass factor must be >= 0, got {self.added_mass}")
         if self.levels < 1 or self.patch_margin < 4:
@@ -202,6 +208,14 @@ class LBMFishPhysics(FishBody):
         fine = 2 ** (cfg.levels - 1)  # the finest level's steps per window step
         self.near_units = Units(dx=cfg.near_body_dx, dt=self.units.dt / fine, nu=cfg.nu, rho=cfg.rho)
         self._coupling_dt = float(physics_dt)
+        finest_steps = self.substeps * fine  # finest-level LBM steps per physics step
+        if finest_steps % cfg.coupling_intervals:
+            choices = [n for n in range(1, finest_steps + 1)
+                       if finest_steps % n == 0 and cfg.mujoco_substeps % n == 0]
+            raise ValueError(f"coupling_intervals={cfg.coupling_intervals} does not divide the "
+                             f"{finest_steps} finest LBM steps of a physics step; choose one of {choices}")
+        self._interval_steps = finest_steps // cfg.coupling_intervals
+        self._interval_dt = float(physics_dt) / cfg.coupling_intervals
         super().__init__(servo=servo, control_dt=control_dt, physics_dt=physics_dt)
 
     # ------------------------------------------------------------------------------- model and fluid
@@ -334,7 +348,7 @@ class LBMFishPhysics(FishBody):
             self.ib.clear()
             self.ib.take_force_sum()
             self.fluid.finest.force.fill(0.0)
-        self._prev_motion = None  # body motion at the last physics step (None: no step yet)
+        self._prev_motion = None  # body motion at the start of the last coupling interval (None: no step yet)
         self._interior_motion = None  # rigid motion of the fluid inside the skin (None: at rest)
         self.fluid_wrench = np.zeros((N_LINKS, 6))
         self._mach_warned = False
@@ -347,9 +361,8 @@ class LBMFishPhysics(FishBody):
 
     def _physics_step(self) -> None:
         m, d, clock = self.model, self.data, time.perf_counter
-        t0 = clock()
-        mujoco.mj_forward(m, d)
-        t1 = clock()
+        t0, spent = clock(), dict(self.timing)
+        self._timed("mujoco", mujoco.mj_forward, m, d)
         if self.config.follow:
             move = self.window.follow(self.centre_of_mass()[0], self.config.follow_threshold)
             self.fluid.shift(move)
@@ -363,33 +376,23 @@ class LBMFishPhysics(FishBody):
                 f"fluid window's edge (needs {self._margin:g}: sponge + kernel support); the window reached "
                 f"the tank wall or is too small: enlarge `window` (now {self.config.window} m) or enable "
                 "`follow`")
-        cells = self._near_cells(cells)
-        self._check_patch(cells)
+        self._check_patch(self._near_cells(cells))
         near = self.near_units
-        speed = pose.velocities[:, : self.dim] * (near.dt / near.dx)
-        self._check_mach(speed)
-        applied, t_body = 0, 0.0
-        if self.sharp is not None:
-            coms = d.xipos[self._links]  # moments about each link's centre of mass (the fin's: the last's)
-            refs = self._near_cells(self.window.to_lattice(np.concatenate([coms, coms[-1:]])))
+        self._check_mach(pose.velocities[:, : self.dim] * (near.dt / near.dx))
+        interval = self._interval_steps
+        apply, applied, in_hooks, impulse = self._timed("ib", self._body_boundary, pose), 0, 0.0, 0.0
 
-            def before_finest() -> None:  # the skin at the middle of the coming step of the finest level
-                nonlocal applied, t_body
-                ta = clock()
-                self.sharp.apply(self._pieces(applied + 0.5), refs)
-                applied += 1
-                t_body += clock() - ta
-        else:
-            weights = pose.weights * self._weight_scale
-
-            def before_finest() -> None:  # the markers at the start of the coming step of the finest level
-                nonlocal applied, t_body
-                ta = clock()
-                self.ib.set_markers(cells + applied * speed, speed, weights if applied == 0 else None)
-                self.ib.apply()
-                self.fluid.finest.force_box = self.ib.box()
-                applied += 1
-                t_body += clock() - ta
+        def before_finest() -> None:  # the body on the finest level for its coming step
+            nonlocal pose, apply, applied, in_hooks, impulse
+            ta = clock()
+            if applied == interval:  # the coupling interval is over: move the body, then pose it anew
+                impulse = impulse + self._couple(pose, applied)
+                self._timed("mujoco", mujoco.mj_forward, m, d)
+                pose = self._timed("ib", self.surface.pose, d) if self.ib is not None else None
+                apply, applied = self._timed("ib", self._body_boundary, pose), 0
+            self._timed("ib", apply, applied)
+            applied += 1
+            in_hooks += clock() - ta
 
         tb = clock()
         for k in range(self.substeps):
@@ -398,22 +401,54 @@ class LBMFishPhysics(FishBody):
             except LBMDivergenceError as err:
                 raise LBMDivergenceError(f"t = {d.time:.3f} s (physics step {self.steps}, LBM substep {k}): "
                                          f"{err}") from err
-        t2 = clock()
-        t_lbm = t2 - tb - t_body
-        hydro = self._sharp_wrench(applied) if self.sharp is not None else self._ib_wrench(pose, applied)
-        t_body += clock() - t2
-        internal, compensation = self._inertial_feedback()
-        self.fluid_wrench = hydro + internal  # N, N m: the fluid's wrench on each link about its CoM
-        d.xfrc_applied[self._links] = self.fluid_wrench + compensation
-        t4 = clock()
-        mujoco.mj_step(m, d, nstep=self.config.mujoco_substeps)
-        t5 = clock()
+        self.timing["lbm"] += clock() - tb - in_hooks
+        impulse = impulse + self._couple(pose, applied)
+        self.fluid_wrench = impulse / self.config.coupling_intervals  # N, N m: mean over the physics step
         self.steps += 1
-        timing, t_mujoco = self.timing, t1 - t0 + t5 - t4
-        timing["mujoco"] += t_mujoco
-        timing["lbm"] += t_lbm
-        timing["ib"] += t_body
-        timing["python"] += t5 - t0 - t_mujoco - t_lbm - t_body
+        accounted = sum(self.timing[k] - spent[k] for k in ("mujoco", "lbm", "ib"))
+        self.timing["python"] += clock() - t0 - accounted
+
+    def _timed(self, part: str, fn, *args):
+        """fn(*args), its wall time added to `timing[part]`."""
+        t0 = time.perf_counter()
+        out = fn(*args)
+        self.timing[part] += time.perf_counter() - t0
+        return out
+
+    def _body_boundary(self, pose):
+        """For the coupling interval starting at the state in `data` (with `pose`, the skin's markers for the
+        immersed boundary): a function of the interval's finest step t that places the body on the finest
+        level for that step: the sharp skin at its middle (each link's rigid motion), the markers at its
+        start."""
+        if self.sharp is not None:
+            coms = self.data.xipos[self._links]  # moments about each link's CoM (the fin's: the last's)
+            refs = self._near_cells(self.window.to_lattice(np.concatenate([coms, coms[-1:]])))
+            return lambda t: self.sharp.apply(self._pieces(t + 0.5), refs)
+        near = self.near_units
+        cells = self._near_cells(self.window.to_lattice(pose.positions))
+        speed = pose.velocities[:, : self.dim] * (near.dt / near.dx)
+        weights = pose.weights * self._weight_scale
+
+        def place(t: int) -> None:
+            self.ib.set_markers(cells + t * speed, speed, weights if t == 0 else None)
+            self.ib.apply()
+            self.fluid.finest.force_box = self.ib.box()
+        return place
+
+    def _couple(self, pose, applied: int) -> np.ndarray:
+        """End a coupling interval of `applied` finest steps: the fluid's wrench on the links over it (plus
+        the internal-fluid term) and the added-mass compensation into `xfrc_applied`, and MuJoCo through
+        the interval with them held. Returns the fluid's wrench (N_LINKS, 6) N, N m times the interval's
+        share of the physics step."""
+        if self.sharp is not None:
+            hydro = self._timed("ib", self._sharp_wrench, applied)
+        else:
+            hydro = self._timed("ib", self._ib_wrench, pose, applied)
+        internal, compensation = self._inertial_feedback()
+        self.data.xfrc_applied[self._links] = hydro + internal + compensation
+        nstep = self.config.mujoco_substeps // self.config.coupling_intervals
+        self._timed("mujoco", mujoco.mj_step, self.model, self.data, nstep)
+        return hydro + internal
 
     def _ib_wrench(self, pose, applied: int) -> np.ndarray:
         """The immersed boundary's marker forces over the last `applied` finest steps as the fluid's
@@ -446,7 +481,7 @@ class LBMFishPhysics(FishBody):
         return self.fish_shape.rows(self._near_cells(self.window.to_lattice(origin)), yaw, speed, spin, t)
 
     def _inertial_feedback(self) -> tuple[np.ndarray, np.ndarray]:
-        """Two (N_LINKS, 6) wrenches about each link's centre of mass over the last physics step: the
+        """Two (N_LINKS, 6) wrenches about each link's centre of mass over the last coupling interval: the
         internal-fluid term (M_int a_int, I_int alpha_int), a_int the acceleration of the fluid inside the
         skin, which starts at rest and then moves with the link; the added-mass compensation (M_a a,
         I_a alpha) with the link's own acceleration (zero at the first step)."""
@@ -463,15 +498,15 @@ class LBMFishPhysics(FishBody):
         wrench = np.zeros((N_LINKS, 6))
         if prev is not None:
             prev_vel, prev_spin = prev
-            force = strip.mass[:, None] * (vel - prev_vel) / self.physics_dt
+            force = strip.mass[:, None] * (vel - prev_vel) / self._interval_dt
             wrench[:, :3] = force
             wrench[:, 3:] = np.cross(centroid - self.data.xipos[self._links], force)
-            wrench[:, 5] += strip.inertia * (spin - prev_spin) / self.physics_dt
+            wrench[:, 5] += strip.inertia * (spin - prev_spin) / self._interval_dt
         return wrench, (vel, spin)
 
     def added_mass_in_transit(self) -> np.ndarray:
         """Momentum (3,) kg m/s held by the added masses M_a that their compensation has not returned yet:
-        M_a (v_now - v at the start of the last physics step), v the added strips' centroid velocities
+        M_a (v_now - v at the start of the last coupling interval), v the added strips' centroid velocities
         (zero before the first step). The compensation lags one step (module doc), so the body's physical
         momentum change equals the fluid's wrench impulse minus this."""
         if self._prev_motion is None:
@@ -489,7 +524,7 @@ class LBMFishPhysics(FishBody):
 
     def interior_momentum(self) -> np.ndarray:
         """Momentum (3,) kg m/s of the fluid inside the skin as the coupling books it: moving rigidly with
-        the links at the start of the last physics step (zero before the first step); the internal-fluid
+        the links at the start of the last coupling interval (zero before the first step); the internal-fluid
         forces fed back so far add up to exactly this. Part of fluid_momentum()."""
         if self._interior_motion is None:
             return np.zeros(3)

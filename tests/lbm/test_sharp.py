@@ -85,6 +85,35 @@ def test_fish_with_the_sharp_body_swims_in_2d():
     assert fish.interior_momentum() == pytest.approx(np.zeros(3))  # no fluid inside a sharp skin
 
 
+def test_two_coupling_intervals_bend_the_fish_alike_with_less_momentum_in_transit():
+    """The body moves after each half of the physics step's LBM steps: the same bend (the coupling's
+    error is small at 0.2 s), and the added-mass compensation, lagging one interval, holds back less
+    momentum (M_a dv over one interval; measured mean over 10 control steps: 0.59 of one interval's)."""
+    from fidelity.lbm.physics import LBMFishPhysics
+
+    in_transit, turn = {}, {}
+    for n in (1, 2):
+        fish = LBMFishPhysics("cpu", lattice="D2Q9", body="sharp", coupling_intervals=n)
+        fish.reset(seed=0)
+        lag = []
+        for _ in range(10):
+            state = fish.step(np.full(5, np.radians(60.0)))
+            lag.append(np.linalg.norm(fish.added_mass_in_transit()))
+        in_transit[n], turn[n] = np.mean(lag), state.heading
+        fish.close()
+    assert turn[2] == pytest.approx(turn[1], rel=0.02) and abs(turn[1]) > np.radians(45)
+    assert in_transit[2] < 0.8 * in_transit[1]
+
+
+def test_coupling_intervals_must_divide_the_physics_step():
+    from fidelity.lbm.physics import LBMFishPhysics, make_config
+
+    with pytest.raises(ValueError, match="must divide mujoco_substeps"):
+        make_config("cpu", coupling_intervals=3)
+    with pytest.raises(ValueError, match=r"does not divide the 2 finest LBM steps.*one of \[1, 2\]"):
+        LBMFishPhysics("cpu", lattice="D2Q9", body="sharp", coupling_intervals=4)
+
+
 def test_disk_blocks_the_links_through_its_circle_only():
     import taichi as ti
 

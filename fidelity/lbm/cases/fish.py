@@ -372,10 +372,11 @@ def c_start(t: float) -> np.ndarray:
 
 
 def momentum_run(dx: float, duration: float, window: tuple[float, float], nu: float,
-                 body: str = "ib") -> dict[str, np.ndarray]:
+                 body: str = "ib", coupling_intervals: int = 1) -> dict[str, np.ndarray]:
     """C-start in the closed box; per control step t (s), body and external-fluid momentum changes
-    (kg m/s, x and y), heading (rad), CoM (m); `body`: LBMConfig.body."""
-    fish = _physics("D3Q19", dx, nu=nu, boundary="periodic", follow=False, window=window, body=body)
+    (kg m/s, x and y), heading (rad), CoM (m); `body`, `coupling_intervals`: LBMConfig's."""
+    fish = _physics("D3Q19", dx, nu=nu, boundary="periodic", follow=False, window=window, body=body,
+                    coupling_intervals=coupling_intervals)
     fish.reset()
     mass = fish.link_mass.sum()
 
@@ -393,8 +394,9 @@ def momentum_run(dx: float, duration: float, window: tuple[float, float], nu: fl
 
 @register("fish_momentum")
 def momentum(quick: bool, out: Path, dx=None, duration: float | None = None, window: float = 1.28,
-             nu: float = NU, body: str = "ib") -> list[dict]:
-    """quick: dx = 0.02; full: dx = 0.02 and 0.01; both 1 s (one episode); `body`: LBMConfig.body. Box
+             nu: float = NU, body: str = "ib", coupling_intervals: int = 1) -> list[dict]:
+    """quick: dx = 0.02; full: dx = 0.02 and 0.01; both 1 s (one episode); `body`, `coupling_intervals`:
+    LBMConfig's. Box
     `window` x `window` m x the tank depth. Heading and CoM are compared at the end with the MuJoCo
     fidelity under the same command."""
     duration = float(duration or 1.0)  # the env's episode, quick or full
@@ -404,8 +406,10 @@ def momentum(quick: bool, out: Path, dx=None, duration: float | None = None, win
     mj_shift = float(math.hypot(mj["com_x"][-1] - mj["com_x"][0], mj["com_y"][-1] - mj["com_y"][0]))
     rows = []
     for size in _resolutions(dx, (0.02,) if quick else (0.02, 0.01)):
-        h = momentum_run(size, duration, (window, window), nu, boundary)
-        _history(out, "momentum", "D3Q19" if boundary == "ib" else f"D3Q19_{boundary}", size, h)
+        h = momentum_run(size, duration, (window, window), nu, boundary, coupling_intervals)
+        label = "D3Q19" + ("" if boundary == "ib" else f"_{boundary}")
+        label += "" if coupling_intervals == 1 else f"_i{coupling_intervals}"
+        _history(out, "momentum", label, size, h)
         body = np.stack([h["body_px"], h["body_py"]], axis=1)
         fluid = np.stack([h["fluid_px"], h["fluid_py"]], axis=1)
         lag = np.stack([h["lag_px"], h["lag_py"]], axis=1)
@@ -416,6 +420,7 @@ def momentum(quick: bool, out: Path, dx=None, duration: float | None = None, win
         turn = math.degrees(math.remainder(h["heading"][-1] - h["heading"][0], 2 * math.pi))
         shift = float(math.hypot(h["com_x"][-1] - h["com_x"][0], h["com_y"][-1] - h["com_y"][0]))
         tag = f"D3Q19 dx={size:g}, {duration:g} s" + ("" if boundary == "ib" else f", {boundary} body")
+        tag += "" if coupling_intervals == 1 else f", {coupling_intervals} coupling intervals"
         rows += [
             row("fish_momentum", f"|dp_body + dp_fluid| over the episode / peak |p_body| ({tag})", 0.0,
                 float(error[-1] / peak), tol=MOMENTUM_TOL,
@@ -426,9 +431,9 @@ def momentum(quick: bool, out: Path, dx=None, duration: float | None = None, win
                      f"t = {h['t_s'][worst]:.2f} s, at the end {error[-1]:.4f}; periodic box {window:g} m"),
             row("fish_momentum", f"|dp_body + dp_fluid + M_a lag| over the episode / peak |p_body| ({tag})",
                 0.0, float(closed[-1] / peak), tol=MOMENTUM_TOL,
-                note="with the added-mass momentum in transit, M_a (v_n+1 - v_n) of the last physics step, "
-                     f"counted (at the end {np.linalg.norm(lag[-1]):.2e} kg m/s): the coupling's one-step "
-                     "lag"),
+                note="with the added-mass momentum in transit, M_a (v_n+1 - v_n) of the last coupling "
+                     f"interval, counted (at the end {np.linalg.norm(lag[-1]):.2e} kg m/s): the coupling's "
+                     "one-interval lag"),
             row("fish_momentum", f"max |dp_body + dp_fluid + M_a lag| / peak |p_body| ({tag})", 0.0,
                 float(closed.max() / peak), tol=MOMENTUM_TOL,
                 note=f"largest added-mass momentum in transit {np.linalg.norm(lag, axis=1).max():.4f} "

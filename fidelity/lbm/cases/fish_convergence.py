@@ -68,15 +68,17 @@ def open_loop_actions() -> np.ndarray:
     return np.loadtxt(OPEN_LOOP, delimiter=",", ndmin=2)
 
 
-def episode(preset: str, controller: str, lattice: str = "D3Q19", **options) -> dict[str, np.ndarray]:
-    """One episode's history: t (s), com (n, 2) m, com_vel (n, 2) m/s, heading (rad, unwrapped);
-    `options`: LBMConfig fields on top of the preset."""
+def episode(preset: str, controller: str, lattice: str = "D3Q19", heading: float = 0.0,
+            **options) -> dict[str, np.ndarray]:
+    """One episode's history: t (s), com (n, 2) m, com_vel (n, 2) m/s, heading (rad, unwrapped); the fish
+    starts along `heading` (rad, world) with the controller's goal turned with it; `options`: LBMConfig
+    fields on top of the preset."""
     import training  # noqa: F401  (registers the env)
     from models.baseline import BaselineController
 
-    goal = math.radians(CONTROLLERS[controller])
+    goal = math.radians(CONTROLLERS[controller]) + heading
     env = gymnasium.make("FishFastStart-v0", sim="lbm", resolution=preset, lattice=lattice, **options)
-    obs, _ = env.reset(seed=0, options={"heading": 0.0, "escape_direction": goal})
+    obs, _ = env.reset(seed=0, options={"heading": heading, "escape_direction": goal})
     policy = BaselineController.for_env(env) if controller.startswith("baseline") else None
     replay = open_loop_actions() if controller == "openloop60" else None
     states, done, step = [env.unwrapped.state], False, 0

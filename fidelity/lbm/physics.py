@@ -10,7 +10,8 @@ MuJoCo's fluid model is off; every physics step (0.004 s):
    plus the inertial feedback below, into `xfrc_applied`; MuJoCo integrates the links with the PD servo
    (RK4, `mujoco_substeps` steps of physics_dt / mujoco_substeps, the wrench held). With
    `coupling_intervals` n > 1 the physics step is cut into n intervals, each of 1/n of its finest LBM
-   steps and MuJoCo steps: the body moves (and is posed again) after each, on the wrench of that interval.
+   steps: the body moves (`mujoco_substeps` MuJoCo steps) and is posed again after each, on the wrench of
+   that interval.
 
 Stability of the explicit coupling (neutrally buoyant links, DESIGN.md §3). The immersed boundary force
 contains the reaction of the fluid the body accelerates: that inside the skin (mass = the link's own,
@@ -95,8 +96,8 @@ class LBMConfig:
     kernel: str = "roma3"  # IB delta kernel
     retraction: float = 0.0  # near-body cells: the fish's markers lie this far inside its skin (fish_surface)
     added_mass: float = 2.0  # factor on the added mass rho pi (h + dx)^2 per length carried by each link
-    mujoco_substeps: int = 4  # MuJoCo RK4 steps per physics step
-    coupling_intervals: int = 1  # body updates per physics step (each: mujoco_substeps / this, wrench held)
+    mujoco_substeps: int = 4  # MuJoCo RK4 steps per coupling interval, the fluid wrench held
+    coupling_intervals: int = 1  # coupling intervals per physics step: the body moves after each
     check_every: int = 25  # LBM steps between divergence checks
     arch: str = "cpu"  # Taichi backend: "cpu", "auto", "cuda", ...
 
@@ -115,9 +116,8 @@ class LBMConfig:
             raise ValueError("dx and max_surface_speed must be > 0 and max_lattice_speed in (0, 0.4]")
         if self.mujoco_substeps < 1:
             raise ValueError(f"mujoco_substeps must be >= 1, got {self.mujoco_substeps}")
-        if self.coupling_intervals < 1 or self.mujoco_substeps % self.coupling_intervals:
-            raise ValueError(f"coupling_intervals must divide mujoco_substeps ({self.mujoco_substeps}), got "
-                             f"{self.coupling_intervals}")
+        if self.coupling_intervals < 1:
+            raise ValueError(f"coupling_intervals must be >= 1, got {self.coupling_intervals}")
         if self.added_mass < 0:
             raise ValueError(f"added_mass factor must be >= 0, got {self.added_mass}")
         if self.levels < 1 or self.patch_margin < 4:
@@ -207,11 +207,9 @@ class LBMFishPhysics(FishBody):
         self.units = Units(dx=cfg.dx, dt=physics_dt / self.substeps, nu=cfg.nu, rho=cfg.rho)
         fine = 2 ** (cfg.levels - 1)  # the finest level's steps per window step
         self.near_units = Units(dx=cfg.near_body_dx, dt=self.units.dt / fine, nu=cfg.nu, rho=cfg.rho)
-        self._coupling_dt = float(physics_dt)
         finest_steps = self.substeps * fine  # finest-level LBM steps per physics step
         if finest_steps % cfg.coupling_intervals:
-            choices = [n for n in range(1, finest_steps + 1)
-                       if finest_steps % n == 0 and cfg.mujoco_substeps % n == 0]
+            choices = [n for n in range(1, finest_steps + 1) if finest_steps % n == 0]
             raise ValueError(f"coupling_intervals={cfg.coupling_intervals} does not divide the "
                              f"{finest_steps} finest LBM steps of a physics step; choose one of {choices}")
         self._interval_steps = finest_steps // cfg.coupling_intervals
@@ -221,11 +219,11 @@ class LBMFishPhysics(FishBody):
     # ------------------------------------------------------------------------------- model and fluid
     def _configure(self, spec: mujoco.MjSpec) -> None:
         """No MuJoCo fluid; each link gets an invisible added-mass geom (module doc). MuJoCo integrates
-        with RK4 in `mujoco_substeps` steps per physics step: the semi-implicit Euler step of the MuJoCo
+        with RK4 in `mujoco_substeps` steps per coupling interval: the semi-implicit Euler step of the MuJoCo
         fidelity loses linear momentum in O(dt) when the heavy added-mass geoms spin (measured in a
         bang-bang C-start without fluid: 0.098 kg m/s at dt = 1 ms; RK4: 1e-5)."""
         super()._configure(spec)
-        spec.option.timestep = self._coupling_dt / self.config.mujoco_substeps
+        spec.option.timestep = self._interval_dt / self.config.mujoco_substeps
         spec.option.integrator = mujoco.mjtIntegrator.mjINT_RK4
         plain = spec.copy().compile()
         links = [plain.body(f"link{i}").id for i in range(N_LINKS)]
@@ -446,8 +444,7 @@ class LBMFishPhysics(FishBody):
             hydro = self._timed("ib", self._ib_wrench, pose, applied)
         internal, compensation = self._inertial_feedback()
         self.data.xfrc_applied[self._links] = hydro + internal + compensation
-        nstep = self.config.mujoco_substeps // self.config.coupling_intervals
-        self._timed("mujoco", mujoco.mj_step, self.model, self.data, nstep)
+        self._timed("mujoco", mujoco.mj_step, self.model, self.data, self.config.mujoco_substeps)
         return hydro + internal
 
     def _ib_wrench(self, pose, applied: int) -> np.ndarray:

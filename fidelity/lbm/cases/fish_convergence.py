@@ -107,10 +107,33 @@ def metrics(h: dict[str, np.ndarray], goal_deg: float) -> dict[str, float]:
             "peak acceleration (BL/s^2)": float(np.diff(along).max() / CONTROL_DT) / BODY_LENGTH}
 
 
-def _agreement(name: str, got: dict, ref: dict) -> list[dict]:
-    """Rows comparing the metrics `got` with `ref` (module doc's tolerances); every metric in the note."""
+def ensemble(preset: str, controller: str, lattice: str, members: int,
+             **options) -> list[tuple[float, dict[str, np.ndarray], dict[str, float]]]:
+    """`episode`s from `members` placements of the fish on the lattice: start headings 0, 1, 2, ... deg
+    (the goal turned with it; a degree moves the tail tip by half a 0.01 m cell). Per member: its start
+    heading (deg), history and `metrics`."""
+    out = []
+    for k in range(int(members)):
+        h = episode(preset, controller, lattice, heading=math.radians(k), **options)
+        out.append((float(k), h, metrics(h, CONTROLLERS[controller] + k)))
+    return out
+
+
+def _summary(runs: list) -> tuple[dict[str, float], dict[str, float]]:
+    """Mean and standard deviation (nan for one member) of each metric over an `ensemble`."""
+    table = {k: np.array([m[k] for _, _, m in runs]) for k in runs[0][2]}
+    sd = {k: float(v.std(ddof=1)) if len(v) > 1 else float("nan") for k, v in table.items()}
+    return {k: float(v.mean()) for k, v in table.items()}, sd
+
+
+def _agreement(name: str, got: dict, ref: dict, spread: tuple[dict, dict] | None = None) -> list[dict]:
+    """Rows comparing the metrics `got` with `ref` (module doc's tolerances); every metric in the note,
+    with the ensembles' standard deviations `spread` (got's, ref's) where they have several members."""
     note = "measured " + ", ".join(f"{k} {v:.4g}" for k, v in got.items())
     note += "; reference " + ", ".join(f"{k} {v:.4g}" for k, v in ref.items())
+    if spread is not None and not math.isnan(next(iter(spread[0].values()))):
+        note += "; sd over placements " + ", ".join(f"{k} {spread[0][k]:.2g} / {spread[1][k]:.2g}"
+                                                  for k in got)
     rows = [row("fish_convergence", f"{key}, {name}", ref[key], got[key], tol=0.10, note=note)
             for key in ("displacement (BL)", "peak speed (BL/s)")]
     diff = got["heading change (deg)"] - ref["heading change (deg)"]
@@ -123,11 +146,12 @@ def _agreement(name: str, got: dict, ref: dict) -> list[dict]:
 def convergence(quick: bool, out: Path, presets: str = "fine,refined,refined2", default: str = "refined",
                 controllers: str = "openloop60,baseline60,baseline150,bangbang", lattice: str = "D3Q19",
                 retraction: float = 0.0, bodies: str = "ib,sharp", nu: float = 1.0e-6,
-                wall: str = "no_slip") -> list[dict]:
+                wall: str = "no_slip", members: int = 1, coupling_intervals: int = 1) -> list[dict]:
     """Rows of the module doc for each body boundary; quick: the open-loop commands only, D2Q9, presets
     fine and refined. `retraction`: the fish markers' retraction in near-body cells (LBMConfig.retraction,
     immersed boundary only); `nu`: the fluid's kinematic viscosity (m^2/s); `wall`: the sharp body's wall
-    (LBMConfig.wall; the immersed boundary is always no-slip)."""
+    (LBMConfig.wall; the immersed boundary is always no-slip); `members`: each run an `ensemble` of that
+    many placements, compared by their means; `coupling_intervals`: LBMConfig's."""
     if quick:
         presets, controllers, lattice = "fine,refined", "openloop60", "D2Q9"
     names, ctrls = presets.split(","), controllers.split(",")
@@ -136,27 +160,34 @@ def convergence(quick: bool, out: Path, presets: str = "fine,refined,refined2", 
     finest = min(names, key=lambda n: (spacing[n], -levels[n]))
     rows = []
     for body in bodies.split(","):
-        results = {}
+        results, spread = {}, {}
         for ctrl in ctrls:
             for name in names:
                 extra = {"wall": wall} if body == "sharp" else {}
-                h = episode(name, ctrl, lattice, retraction=retraction, body=body, nu=nu, **extra)
-                write_history(Path(out) / f"fish_convergence_{body}_{name}_{ctrl}_r{retraction:g}.csv",
-                              {"t_s": h["t"], "x_m": h["com"][:, 0], "y_m": h["com"][:, 1],
-                               "vx_m_s": h["com_vel"][:, 0], "vy_m_s": h["com_vel"][:, 1],
-                               "heading_rad": h["heading"]})
-                results[name, ctrl] = metrics(h, CONTROLLERS[ctrl])
+                runs = ensemble(name, ctrl, lattice, members, retraction=retraction, body=body, nu=nu,
+                                coupling_intervals=coupling_intervals, **extra)
+                for h0, h, _ in runs:
+                    stem = f"fish_convergence_{body}_{name}_{ctrl}_r{retraction:g}"
+                    stem += f"_h{h0:g}" if h0 else ""
+                    write_history(Path(out) / f"{stem}.csv",
+                                  {"t_s": h["t"], "x_m": h["com"][:, 0], "y_m": h["com"][:, 1],
+                                   "vx_m_s": h["com_vel"][:, 0], "vy_m_s": h["com_vel"][:, 1],
+                                   "heading_rad": h["heading"]})
+                results[name, ctrl], spread[name, ctrl] = _summary(runs)
         tag = f"{lattice} {body}" + ("" if nu == 1.0e-6 else f" nu={nu:g}")
         tag += " slip" if body == "sharp" and wall == "slip" else ""
+        tag += "" if coupling_intervals == 1 else f" {coupling_intervals} intervals"
+        tag += "" if members == 1 else f" mean of {members}"
         for ctrl in ctrls:
             for name in names:
                 uniform = [u for u in names if levels[u] == 1 and math.isclose(spacing[u], spacing[name])]
                 if levels[name] > 1 and uniform:
                     rows += _agreement(f"{tag} {ctrl}, {name} vs uniform {uniform[0]} (near-body "
                                        f"{spacing[name]:g} m)", results[name, ctrl],
-                                       results[uniform[0], ctrl])
+                                       results[uniform[0], ctrl],
+                                       (spread[name, ctrl], spread[uniform[0], ctrl]))
                 if name == default and default != finest:
                     rows += _agreement(f"{tag} {ctrl}, default {name} ({spacing[name]:g} m) vs finest "
                                        f"{finest} ({spacing[finest]:g} m)", results[name, ctrl],
-                                       results[finest, ctrl])
+                                       results[finest, ctrl], (spread[name, ctrl], spread[finest, ctrl]))
     return rows

@@ -12,7 +12,7 @@ at once, so the wrench on a link jumps from step to step (the rms of its second 
 rms at 0.02 m in 3-D), and C-starts at factors 2.00 and 2.05 end up to 9° apart in 3-D at 0.02 m, 2.5°
 in 2-D at 0.01 m. Each configuration is therefore an ensemble over the fish's placement on the lattice:
 `members` starts along headings 0, 1°, 2°, ... (the goal turned with it; a degree moves the tail tip by
-half a 0.01 m cell), and the rows compare ensemble means:
+half a 0.01 m cell; fish_convergence.ensemble), and the rows compare ensemble means:
 - each factor against the first, at every interval count (tolerance 2 %, issue 26);
 - each interval count against the previous one at the first factor (2 %: the coupling's time error well
   below the 10 % of the convergence criterion).
@@ -28,12 +28,11 @@ from pathlib import Path
 import numpy as np
 
 from fidelity.lbm.cases import register, row
-from fidelity.lbm.cases.fish_convergence import episode, metrics
+from fidelity.lbm.cases.fish_convergence import ensemble
 from fidelity.lbm.cases.ib_flow import write_history
 
 METRICS = ("heading change (deg)", "displacement (BL)", "peak speed (BL/s)")
 TOL = 0.02
-GOAL_DEG = 60.0  # openloop60's goal
 
 
 @register("fish_coupling")
@@ -45,20 +44,17 @@ def coupling(quick: bool, out: Path, preset: str = "refined", lattice: str = "D2
         preset, intervals, members = "cpu", "1,2", 2
     factor_list = [float(f) for f in factors.split(",")]
     interval_list = [int(n) for n in intervals.split(",")]
-    headings = [float(k) for k in range(int(members))]  # deg
     runs = {}  # (intervals, factor) -> (members, len(METRICS))
     table = {"intervals": [], "added_mass": [], "start_heading_deg": [], **{m: [] for m in METRICS}}
     for n in interval_list:
         for f in factor_list:
-            values = []
-            for h0 in headings:
-                m = metrics(episode(preset, "openloop60", lattice, heading=math.radians(h0), body="sharp",
-                                    wall=wall, added_mass=f, coupling_intervals=n, nu=nu), GOAL_DEG + h0)
-                values.append([m[k] for k in METRICS])
+            members_run = ensemble(preset, "openloop60", lattice, members, body="sharp", wall=wall,
+                                   added_mass=f, coupling_intervals=n, nu=nu)
+            runs[n, f] = np.array([[m[k] for k in METRICS] for _, _, m in members_run])
+            for h0, _, m in members_run:
                 for key, v in (("intervals", n), ("added_mass", f), ("start_heading_deg", h0),
                                *((k, m[k]) for k in METRICS)):
                     table[key].append(v)
-            runs[n, f] = np.array(values)
     write_history(Path(out) / f"fish_coupling_{lattice}_{preset}.csv",
                   {k: np.array(v) for k, v in table.items()})
     tag = f"{lattice} {preset} sharp {wall}" + ("" if nu == 1.0e-6 else f" nu={nu:g}")

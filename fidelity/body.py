@@ -49,6 +49,7 @@ class Overlay:
     trail: np.ndarray | None = None  # (N, 2) centre-of-mass trail
     target_direction: float | None = None  # rad, escape direction, drawn as an arrow
     target_origin: tuple[float, float] = (0.0, 0.0)  # m, where the arrow starts
+    label: str = ""  # text in the frame's top-left corner (e.g. time, stage, goal)
 
 
 def wrap_angle(angle):
@@ -114,7 +115,9 @@ class FishBody(FishPhysics):
         # the state's centre of mass: link masses (kg) at their centres of mass (m, link frames)
         self.link_mass = self.model.body_mass[self._links].copy()
         self.link_com = self.model.body_ipos[self._links].copy()
-        self._renderers: dict[tuple[int, int], mujoco.Renderer] = {}
+        self._dm_physics = None  # dm_control's view of model and data (`dm_physics`)
+        self._cameras: dict[tuple[int, int, str], object] = {}  # dm_control Cameras by (width, height, name)
+        self._overlay: Overlay | None = None  # drawn by the cameras' scene callback
         mujoco.mj_forward(self.model, self.data)
         self._build()
         self.reset()
@@ -183,31 +186,52 @@ class FishBody(FishPhysics):
         share = self.link_mass / self.link_mass.sum()
         return share @ com[:, :2], share @ vel[:, :2]
 
+    @property
+    def dm_physics(self):
+        """dm_control's `mujoco.Physics` on this fish's own MjModel and MjData (shared, not copied; made on
+        first use, after `fidelity` chose MUJOCO_GL, which dm_control reads on import)."""
+        if self._dm_physics is None:
+            from dm_control.mujoco import Physics
+            from dm_control.mujoco.wrapper import MjData
+
+            self._dm_physics = Physics(MjData(self.data))
+        return self._dm_physics
+
     def render(self, width: int = 640, height: int = 480, camera: str = "top",
                overlay: Overlay | None = None) -> np.ndarray:
-        """RGB frame (height, width, 3) from the named camera ("top" tracking or "angled")."""
-        key = (width, height)
-        if key not in self._renderers:
-            renderer = mujoco.Renderer(self.model, height=height, width=width)
-            renderer.scene.flags[mujoco.mjtRndFlag.mjRND_SHADOW] = False
-            renderer.scene.flags[mujoco.mjtRndFlag.mjRND_REFLECTION] = False
-            self._renderers[key] = renderer
-        renderer = self._renderers[key]
-        renderer.update_scene(self.data, camera=camera)
-        if overlay is not None:
-            _draw_overlay(renderer.scene, overlay)
-        return renderer.render()
+        """RGB frame (height, width, 3) uint8 from the named camera ("top" tracking or "angled"), through
+        dm_control (one Camera per size and camera, kept), without shadows and reflections; `overlay`'s
+        markers drawn into the scene, its label as text."""
+        from dm_control.mujoco import Camera, TextOverlay
+
+        key = (width, height, camera)
+        if key not in self._cameras:
+            self._cameras[key] = Camera(self.dm_physics, height=height, width=width, camera_id=camera,
+                                        max_geom=MAX_GEOMS, scene_callback=self._draw_overlay)
+        self._overlay = overlay
+        text = [TextOverlay(body=overlay.label)] if overlay is not None and overlay.label else []
+        # a copy: the Camera returns a view of its pixel buffer, which its next frame overwrites
+        return self._cameras[key].render(overlays=text, render_flag_overrides=_NO_SHADOWS).copy()
+
+    def _draw_overlay(self, physics, scene) -> None:
+        if self._overlay is not None:
+            _draw_overlay(scene, self._overlay)
 
     def close(self) -> None:
-        for renderer in self._renderers.values():
-            renderer.close()
-        self._renderers.clear()
+        self._cameras.clear()
+        if self._dm_physics is not None:
+            self._dm_physics.free()
+            self._dm_physics = None
+
+
+_NO_SHADOWS = {"shadow": False, "reflection": False}
+MAX_GEOMS = 2000  # the model's geoms and the overlay's (a trail of up to 400 spheres)
 
 
 def _add_geom(scene: mujoco.MjvScene, geom_type: int, size, pos, mat, rgba) -> mujoco.MjvGeom | None:
     if scene.ngeom >= scene.maxgeom:
         return None
-    geom = scene.geoms[scene.ngeom]
+    geom = mujoco.MjvScene.geoms.__get__(scene)[scene.ngeom]  # every slot: dm_control's scene lists the used
     mujoco.mjv_initGeom(geom, geom_type, np.asarray(size, float), np.asarray(pos, float),
                         np.asarray(mat, float).ravel(), np.asarray(rgba, np.float32))
     scene.ngeom += 1

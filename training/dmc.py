@@ -30,18 +30,12 @@ class FastStartEnvironment(dm_env.Environment):
         self.gym_env = FishFastStartEnv(sim=sim, **options)
         self._seed = seed
         self._needs_reset = True
-        self._physics = None
 
     @property
     def physics(self):
-        """A `dm_control.mujoco.Physics` wrapping the fidelity's MjModel and MjData (shared, not copied:
-        it sees every step; what it writes, the fish feels)."""
-        if self._physics is None:
-            from dm_control.mujoco import Physics  # after `fidelity` chose MUJOCO_GL (dm_control reads it)
-            from dm_control.mujoco.wrapper import MjData
-
-            self._physics = Physics(MjData(self.gym_env.physics.data))
-        return self._physics
+        """dm_control's `mujoco.Physics` on the fidelity's own MjModel and MjData (FishBody.dm_physics:
+        shared, not copied; it sees every step, and what it writes the fish feels)."""
+        return self.gym_env.physics.dm_physics
 
     def reset(self) -> dm_env.TimeStep:
         observation, _ = self.gym_env.reset(seed=self._seed)

@@ -13,6 +13,7 @@ the file appears only when the video is complete.
 from __future__ import annotations
 
 import argparse
+import math
 import sys
 from pathlib import Path
 
@@ -55,8 +56,11 @@ def render_episode(env, controller, direction: float, seed: int, width: int, hei
     frames: list[np.ndarray] = []
 
     def grab(env, states) -> None:
+        stage = "I" if env.unwrapped.task.stage == 1 else "II"
+        goal = math.degrees(spec.escape_direction)
+        label = f"t = {states[-1].time:.2f} s  stage {stage}  goal {goal:.0f} deg"
         overlay = Overlay(trail=np.array([s.com_pos for s in states]), target_direction=spec.escape_direction,
-                          target_origin=tuple(states[0].com_pos))
+                          target_origin=tuple(states[0].com_pos), label=label)
         frames.append(env.unwrapped.physics.render(width, height, camera=camera, overlay=overlay))
 
     run_episode(env, controller, spec, max_steps=steps, on_step=grab)

@@ -202,16 +202,32 @@ class FishBody(FishPhysics):
         """RGB frame (height, width, 3) uint8 from the named camera ("top" tracking or "angled"), through
         dm_control (one Camera per size and camera, kept), without shadows and reflections; `overlay`'s
         markers drawn into the scene, its label as text."""
-        from dm_control.mujoco import Camera, TextOverlay
+        from dm_control.mujoco import TextOverlay
 
-        key = (width, height, camera)
-        if key not in self._cameras:
-            self._cameras[key] = Camera(self.dm_physics, height=height, width=width, camera_id=camera,
-                                        max_geom=MAX_GEOMS, scene_callback=self._draw_overlay)
         self._overlay = overlay
         text = [TextOverlay(body=overlay.label)] if overlay is not None and overlay.label else []
         # a copy: the Camera returns a view of its pixel buffer, which its next frame overwrites
-        return self._cameras[key].render(overlays=text, render_flag_overrides=_NO_SHADOWS).copy()
+        frame = self.camera(width, height, camera).render(overlays=text, render_flag_overrides=_NO_SHADOWS)
+        return frame.copy()
+
+    def camera(self, width: int, height: int, name: str = "top"):
+        """The dm_control `Camera` of this size and MuJoCo camera, made on first use and kept."""
+        key = (width, height, name)
+        if key not in self._cameras:
+            from dm_control.mujoco import Camera
+
+            self._cameras[key] = Camera(self.dm_physics, height=height, width=width, camera_id=name,
+                                        max_geom=MAX_GEOMS, scene_callback=self._draw_overlay)
+        return self._cameras[key]
+
+    def fish_pixels(self, width: int, height: int, camera: str = "top") -> np.ndarray:
+        """(height, width) bool: where `camera` sees the fish (a geom of one of its links: hull or fin),
+        from dm_control's segmentation render (without overlay markers, whose labels it mixes up)."""
+        self._overlay = None
+        seg = self.camera(width, height, camera).render(segmentation=True)
+        fish = np.flatnonzero((self.model.geom_bodyid >= self._links.start)
+                              & (self.model.geom_bodyid < self._links.stop))
+        return (seg[..., 1] == int(mujoco.mjtObj.mjOBJ_GEOM)) & np.isin(seg[..., 0], fish)
 
     def _draw_overlay(self, physics, scene) -> None:
         if self._overlay is not None:

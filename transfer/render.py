@@ -2,7 +2,7 @@
 
     python -m transfer.render [--sim mujoco|lbm] [--resolution cpu] [--lattice D3Q19|D2Q9]
         [--controller baseline|PATH.zip] [--direction 60] [--out video.mp4] [--width 640] [--height 480]
-        [--camera top|angled|vorticity|speed] [--steps N] [--seed 0] [--overwrite]
+        [--camera top|angled|vorticity|speed|top:vorticity|...] [--steps N] [--seed 0] [--overwrite]
 
 One frame after the reset and one per control step (51 frames for the 1 s episode, played at the control
 rate, 50 fps, so the video runs in real time). The initial heading gets the protocol's ±2° deviation
@@ -39,9 +39,12 @@ def parse_args(argv: list[str] | None) -> argparse.Namespace:
     ap.add_argument("--out", type=Path, default=Path("runs/video.mp4"), help="MP4 (default runs/video.mp4)")
     ap.add_argument("--width", type=int, default=640)
     ap.add_argument("--height", type=int, default=480)
-    ap.add_argument("--camera", default="top", choices=("top", "angled", "vorticity", "speed"),
+    ap.add_argument("--camera", default="top",
+                    choices=("top", "angled", "vorticity", "speed", "top:vorticity", "top:speed",
+                             "angled:vorticity", "angled:speed"),
                     help="MuJoCo camera (top, angled) or, with --sim lbm, the flow field of the window's "
-                         "mid-plane with the fish outline (vorticity z, speed)")
+                         "mid-plane with the fish outline (vorticity z, speed), or a camera's shaded fish "
+                         "over that field (top:vorticity, ...; colour bar and 1 BL scale bar)")
     ap.add_argument("--steps", type=int, default=None,
                     help="stop after this many control steps (default: the whole episode)")
     ap.add_argument("--seed", type=int, default=0, help="seed of the ±2° heading deviation (default 0)")
@@ -80,7 +83,7 @@ def main(argv: list[str] | None = None) -> int:
         if args.out.suffix.lower() != ".mp4":
             raise UsageError(f"--out {args.out}: the video is written as MP4; give a name ending in .mp4")
         check_out_file(args.out, args.overwrite)
-        if args.camera in ("vorticity", "speed") and args.sim != "lbm":
+        if args.camera.rpartition(":")[2] in ("vorticity", "speed") and args.sim != "lbm":
             raise UsageError(f"--camera {args.camera} shows the LBM flow field; use it with --sim lbm")
         env = make_env(args.sim, fidelity_options(args))
         controller = load_controller(args.controller, env)

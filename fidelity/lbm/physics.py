@@ -53,6 +53,7 @@ import numpy as np
 from fidelity.body import N_LINKS, FishBody, ServoConfig
 from fidelity.lbm import boundary as bc
 from fidelity.lbm import runtime
+from fidelity.lbm.composite import composite_frame
 from fidelity.lbm.fish_shape import FIN, N_PARTS, FishShape
 from fidelity.lbm.fish_surface import FishSurface, link_heights, profile_from_model
 from fidelity.lbm.geometry import MarkerSet
@@ -580,12 +581,18 @@ class LBMFishPhysics(FishBody):
 
     def render(self, width: int = 640, height: int = 480, camera: str = "top", overlay=None,
                vmax: float | None = None) -> np.ndarray:
-        """RGB frame: a MuJoCo camera ("top", "angled") or a flow field ("vorticity", "speed") of the
-        window's mid-plane with the fish outline; `vmax` fixes the field's colour scale (1/s or m/s)."""
-        if camera not in FIELD_KINDS:
+        """RGB frame: a MuJoCo camera ("top", "angled"), a flow field ("vorticity", "speed") of the
+        window's mid-plane with the fish outline, or a camera's shaded fish over the field behind it
+        ("top:vorticity", "angled:speed", ...: composite.py); `vmax` fixes the field's colour scale (1/s or
+        m/s)."""
+        view, _, kind = camera.rpartition(":")
+        if kind not in FIELD_KINDS:
             return super().render(width, height, camera=camera, overlay=overlay)
-        if vmax is None:
-            vmax = DEFAULT_VMAX[camera]
+        vmax = DEFAULT_VMAX[kind] if vmax is None else vmax
+        if view:
+            return composite_frame(self, kind, width, height, camera=view, vmax=vmax, overlay=overlay,
+                                   label=(overlay.label if overlay is not None and overlay.label else
+                                          f"t = {self.data.time:.2f} s  {kind}"))
         unit = "1/s" if camera == "vorticity" else "m/s"
         return field_frame(self.field(camera), self.window.extent(), camera, outline=self.outline(),
                            vmax=vmax, width=width, height=height,

@@ -83,6 +83,14 @@ def _check(field: np.ndarray, extent, kind: str, vmax, width: int, height: int) 
     return field
 
 
+def colours(values: np.ndarray, kind: str, vmax: float) -> np.ndarray:
+    """RGB uint8 (..., 3) of field values through `kind`'s colormap over -vmax..vmax (vorticity) or
+    0..vmax (speed), saturating beyond; non-finite values in PAD_RGB."""
+    lo = -vmax if kind == "vorticity" else 0.0
+    index = np.clip(np.rint((values - lo) / (vmax - lo) * (_LUT_SIZE - 1)), 0, _LUT_SIZE - 1)
+    return _lut(kind)[np.where(np.isfinite(values), index, _PAD_INDEX).astype(np.intp)]
+
+
 def robust_vmax(field: np.ndarray) -> float:
     """Colour-scale limit from a field: 99th percentile of |field| over finite values, else the largest
     |value|, else 1 (an all-zero or all-non-finite field); always positive."""
@@ -115,18 +123,18 @@ def _colour_indices(field: np.ndarray, kind: str, vmax: float, samples_x, sample
 
 
 @lru_cache(maxsize=8)
-def _font(size: int) -> ImageFont.ImageFont | ImageFont.FreeTypeFont:
+def font(size: int) -> ImageFont.ImageFont | ImageFont.FreeTypeFont:
     return ImageFont.load_default(size=size)
 
 
-def _draw_label(image: Image.Image, label: str) -> None:
+def draw_label(image: Image.Image, label: str) -> None:
     """Label text on a white box in the top-left corner."""
     draw = ImageDraw.Draw(image)
-    font = _font(max(10, image.height // 32))
+    face = font(max(10, image.height // 32))
     margin = 4
-    left, top, right, bottom = draw.textbbox((2 * margin, 2 * margin), label, font=font)
+    left, top, right, bottom = draw.textbbox((2 * margin, 2 * margin), label, font=face)
     draw.rectangle((left - margin, top - margin, right + margin, bottom + margin), fill=LABEL_BOX_RGB)
-    draw.text((2 * margin, 2 * margin), label, fill=LABEL_RGB, font=font)
+    draw.text((2 * margin, 2 * margin), label, fill=LABEL_RGB, font=face)
 
 
 def _draw_outline(idx: np.ndarray, outline: np.ndarray, extent, scale: float) -> np.ndarray:
@@ -172,7 +180,7 @@ def field_frame(field: np.ndarray, extent: tuple[float, float, float, float], ki
     frame = np.take(_lut(kind), indices, axis=0)  # (height, width, 3)
     if label:
         image = Image.fromarray(frame)
-        _draw_label(image, label)
+        draw_label(image, label)
         frame = np.array(image)
     return frame
 

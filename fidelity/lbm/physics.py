@@ -98,7 +98,8 @@ class LBMConfig:
     retraction: float = 0.0  # near-body cells: the fish's markers lie this far inside its skin (fish_surface)
     added_mass: float = 2.0  # factor on the added mass rho pi (h + dx)^2 per length carried by each link
     mujoco_substeps: int = 4  # MuJoCo RK4 steps per coupling interval, the fluid wrench held
-    coupling_intervals: int = 1  # coupling intervals per physics step: the body moves after each
+    coupling_intervals: int = 1  # coupling intervals per physics step: the body moves after each (0: every
+    # finest LBM step, docs/validation.md "Sharp body, session 19")
     check_every: int = 25  # LBM steps between divergence checks
     arch: str = "cpu"  # Taichi backend: "cpu", "auto", "cuda", ...
 
@@ -117,8 +118,9 @@ class LBMConfig:
             raise ValueError("dx and max_surface_speed must be > 0 and max_lattice_speed in (0, 0.4]")
         if self.mujoco_substeps < 1:
             raise ValueError(f"mujoco_substeps must be >= 1, got {self.mujoco_substeps}")
-        if self.coupling_intervals < 1:
-            raise ValueError(f"coupling_intervals must be >= 1, got {self.coupling_intervals}")
+        if self.coupling_intervals < 0:
+            raise ValueError(f"coupling_intervals must be >= 0 (0: every finest LBM step), got "
+                             f"{self.coupling_intervals}")
         if self.added_mass < 0:
             raise ValueError(f"added_mass factor must be >= 0, got {self.added_mass}")
         if self.levels < 1 or self.patch_margin < 4:
@@ -209,12 +211,14 @@ class LBMFishPhysics(FishBody):
         fine = 2 ** (cfg.levels - 1)  # the finest level's steps per window step
         self.near_units = Units(dx=cfg.near_body_dx, dt=self.units.dt / fine, nu=cfg.nu, rho=cfg.rho)
         finest_steps = self.substeps * fine  # finest-level LBM steps per physics step
-        if finest_steps % cfg.coupling_intervals:
+        self.coupling_intervals = cfg.coupling_intervals or finest_steps
+        if finest_steps % self.coupling_intervals:
             choices = [n for n in range(1, finest_steps + 1) if finest_steps % n == 0]
             raise ValueError(f"coupling_intervals={cfg.coupling_intervals} does not divide the "
-                             f"{finest_steps} finest LBM steps of a physics step; choose one of {choices}")
-        self._interval_steps = finest_steps // cfg.coupling_intervals
-        self._interval_dt = float(physics_dt) / cfg.coupling_intervals
+                             f"{finest_steps} finest LBM steps of a physics step; choose one of {choices} "
+                             "(or 0: every finest step)")
+        self._interval_steps = finest_steps // self.coupling_intervals
+        self._interval_dt = float(physics_dt) / self.coupling_intervals
         super().__init__(servo=servo, control_dt=control_dt, physics_dt=physics_dt)
 
     # ------------------------------------------------------------------------------- model and fluid
@@ -402,7 +406,7 @@ class LBMFishPhysics(FishBody):
                                          f"{err}") from err
         self.timing["lbm"] += clock() - tb - in_hooks
         impulse = impulse + self._couple(pose, applied)
-        self.fluid_wrench = impulse / self.config.coupling_intervals  # N, N m: mean over the physics step
+        self.fluid_wrench = impulse / self.coupling_intervals  # N, N m: mean over the physics step
         self.steps += 1
         accounted = sum(self.timing[k] - spent[k] for k in ("mujoco", "lbm", "ib"))
         self.timing["python"] += clock() - t0 - accounted

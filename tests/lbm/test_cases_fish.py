@@ -160,4 +160,9 @@ def test_cstart_momentum_closes_with_the_added_mass_lag_counted(cstart):
     rows, out = cstart
     _assert_passed(rows, "M_a lag")
     names, _ = _history(out / "fish_momentum_D3Q19_dx0.02.csv")
-    assert names[-2:] == ["lag_px", "lag_py"]
+    assert names[-3:] == ["lag_px", "lag_py", "mass_drift"]
+
+
+def test_cstart_keeps_the_fluid_mass_in_the_closed_box(cstart):
+    rows, _ = cstart
+    _assert_passed(rows, "fluid mass")

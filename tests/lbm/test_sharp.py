@@ -108,8 +108,9 @@ def test_two_coupling_intervals_bend_the_fish_alike_with_less_momentum_in_transi
 def test_coupling_intervals_must_divide_the_physics_step():
     from fidelity.lbm.physics import LBMFishPhysics, make_config
 
-    with pytest.raises(ValueError, match="coupling_intervals must be >= 1"):
-        make_config("cpu", coupling_intervals=0)
+    with pytest.raises(ValueError, match="coupling_intervals must be >= 0"):
+        make_config("cpu", coupling_intervals=-1)
+    assert LBMFishPhysics("cpu", lattice="D2Q9", dx=0.04, coupling_intervals=0).coupling_intervals == 1
     with pytest.raises(ValueError, match=r"does not divide the 2 finest LBM steps.*one of \[1, 2\]"):
         LBMFishPhysics("cpu", lattice="D2Q9", body="sharp", coupling_intervals=4)
 

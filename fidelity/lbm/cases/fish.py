@@ -27,8 +27,9 @@
   window motion): |dp_body + dp_fluid| <= 2 % of max |p_body| at the end and at every control step,
   with p_body = physical mass x state().com_vel and p_fluid = fluid_momentum() - interior_momentum();
   the same with the added-mass momentum in transit (`added_mass_in_transit`, the one-step lag of the
-  compensation) counted; it must turn (>= 5 deg) and move its CoM (>= 5 mm). D2Q9 does not conserve
-  momentum by design.
+  compensation) counted; it must turn (>= 5 deg) and move its CoM (>= 5 mm); the fluid's mass (every
+  node's, less those inside a sharp skin) within 1e-3 of its start over the episode (issue 26). D2Q9 does
+  not conserve momentum by design.
 
 Wetted area: the 3-D marker weights of `FishSurface` at 1 mm spacing (skin area, the caudal fin sheet
 once) plus the fin's second face; frontal area: the largest elliptical section pi w h. Histories go to
@@ -58,6 +59,7 @@ FRICTION_FACTOR = 3.0  # towed C_D(wetted) within this factor of the friction li
 JOINT_TINY_DEG = 0.1  # free decay: joints must stay below this (deg)
 DRIFT_TOL = 0.01  # free decay: lateral velocity / U and yaw rate L / U that may grow slowly
 MOMENTUM_TOL = 0.02  # of the peak body momentum
+MASS_TOL = 1e-3  # relative drift of the fluid's mass over a C-start in the closed box
 MIN_TURN_DEG, MIN_SHIFT = 5.0, 0.005  # C-start: heading change (deg) and CoM displacement (m) at least
 GAIT_AGREEMENT = 0.30  # two resolutions' gait speeds within 30 %
 CSTART_ANGLE, CSTART_STAGE = math.radians(60.0), 0.2  # rad, s: each side of the bang-bang
@@ -383,13 +385,24 @@ def momentum_run(dx: float, duration: float, window: tuple[float, float], nu: fl
     def sample(_, s):
         fluid = fish.fluid_momentum() - fish.interior_momentum()
         lag = fish.added_mass_in_transit()
-        return np.concatenate([[s.time], mass * s.com_vel, fluid[:2], [s.heading], s.com_pos, lag[:2]])
+        return np.concatenate([[s.time], mass * s.com_vel, fluid[:2], [s.heading], s.com_pos, lag[:2],
+                               [fluid_mass(fish)]])
 
     rec = np.array(drive(fish, c_start, duration, sample))
     rec[:, 1:5] -= rec[0, 1:5]
+    rec[:, -1] = rec[:, -1] / rec[0, -1] - 1.0
     names = ("t_s", "body_px", "body_py", "fluid_px", "fluid_py", "heading", "com_x", "com_y", "lag_px",
-             "lag_py")
+             "lag_py", "mass_drift")
     return dict(zip(names, rec.T, strict=True))
+
+
+def fluid_mass(fish) -> float:
+    """The fluid's mass in the window in lattice units: every level's nodes (each weighted by its cell
+    volume), less the nodes inside a sharp skin, which are not fluid."""
+    total = fish.fluid.total_mass()
+    if fish.sharp is not None:
+        total -= fish.sharp.solid_mass_momentum()[0] * fish.fluid.levels[-1].spacing ** fish.dim
+    return float(total)
 
 
 @register("fish_momentum")
@@ -419,6 +432,7 @@ def momentum(quick: bool, out: Path, dx=None, duration: float | None = None, win
         worst = int(np.argmax(error))
         turn = math.degrees(math.remainder(h["heading"][-1] - h["heading"][0], 2 * math.pi))
         shift = float(math.hypot(h["com_x"][-1] - h["com_x"][0], h["com_y"][-1] - h["com_y"][0]))
+        drift = np.abs(h["mass_drift"])
         tag = f"D3Q19 dx={size:g}, {duration:g} s" + ("" if boundary == "ib" else f", {boundary} body")
         tag += "" if coupling_intervals == 1 else f", {coupling_intervals} coupling intervals"
         rows += [
@@ -444,5 +458,9 @@ def momentum(quick: bool, out: Path, dx=None, duration: float | None = None, win
             row("fish_momentum", f"C-start CoM displacement (m) ({tag})", mj_shift, shift,
                 passed=shift >= MIN_SHIFT,
                 note=f"reference: MuJoCo fidelity, same command; pass: >= {MIN_SHIFT:g} m"),
+            row("fish_momentum", f"max |fluid mass / start - 1| over the episode ({tag})", 0.0,
+                float(drift.max()), passed=bool(drift.max() <= MASS_TOL),
+                note=f"pass: <= {MASS_TOL:g} (issue 26); at the end {h['mass_drift'][-1]:+.2e}; moving-wall "
+                     "bounce-back makes and destroys mass where the wall velocity varies along the skin"),
         ]
     return rows

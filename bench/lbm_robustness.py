@@ -3,6 +3,7 @@
     python bench/lbm_robustness.py                         # 100 episodes at "cpu" and 20 at "fine" (3-D)
     python bench/lbm_robustness.py --preset refined --preset refined2   # 100 and 20 episodes
     python bench/lbm_robustness.py --preset cpu --episodes 10 --lattice D2Q9
+    python bench/lbm_robustness.py --preset refined --lbm body=sharp --lbm coupling_intervals=0
     python bench/lbm_robustness.py --json                  # last line: {"cpu": {"episodes": ..., ...}, ...}
 
 Episode k resets with seed k (random heading and target) and draws its actions from a generator seeded
@@ -22,13 +23,14 @@ import gymnasium
 import numpy as np
 
 import training  # noqa: F401  (registers the env)
+from fidelity.cli import lbm_option
 from fidelity.lbm.physics import RESOLUTIONS
 
 DEFAULT_EPISODES = {"cpu": 100, "fine": 20, "gpu": 20, "refined": 100, "refined2": 20, "refined3": 5}
 
 
-def run(preset: str, lattice: str, episodes: int) -> dict:
-    env = gymnasium.make("FishFastStart-v0", sim="lbm", resolution=preset, lattice=lattice)
+def run(preset: str, lattice: str, episodes: int, **options) -> dict:
+    env = gymnasium.make("FishFastStart-v0", sim="lbm", resolution=preset, lattice=lattice, **options)
     failures, max_joint_speed, mach_warnings = [], 0.0, 0
     start = time.perf_counter()
     for k in range(episodes):
@@ -53,6 +55,7 @@ def run(preset: str, lattice: str, episodes: int) -> dict:
                   f"{time.perf_counter() - start:.0f} s", flush=True)
     env.close()
     return {"episodes": episodes, "failures": len(failures), "failed": failures, "lattice": lattice,
+            "options": options,
             "max_joint_speed_deg_s": float(np.degrees(max_joint_speed)),
             "episodes_with_mach_warning": mach_warnings, "wall_s": time.perf_counter() - start}
 
@@ -66,6 +69,8 @@ def main(argv=None) -> int:
                         help="episodes per preset (default: cpu and refined 100, fine, gpu and refined2 20, "
                              "refined3 5)")
     parser.add_argument("--lattice", default="D3Q19", choices=("D3Q19", "D2Q9"))
+    parser.add_argument("--lbm", action="append", default=[], metavar="KEY=VALUE", type=lbm_option,
+                        help="any LBMConfig field, e.g. --lbm body=sharp (repeatable)")
     parser.add_argument("--json", action="store_true", help="print one JSON object on the last line")
     args = parser.parse_args(argv)
     if args.episodes is not None and args.episodes < 1:
@@ -73,7 +78,7 @@ def main(argv=None) -> int:
     results = {}
     for preset in args.preset or ["cpu", "fine"]:
         n = args.episodes or DEFAULT_EPISODES[preset]
-        r = results[preset] = run(preset, args.lattice, n)
+        r = results[preset] = run(preset, args.lattice, n, **dict(args.lbm))
         print(f"{preset} {args.lattice}: {r['failures']} divergences in {n} random-action episodes "
               f"({r['wall_s']:.0f} s); max joint speed {r['max_joint_speed_deg_s']:.0f} deg/s", flush=True)
     if args.json:

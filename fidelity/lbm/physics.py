@@ -8,10 +8,9 @@ MuJoCo's fluid model is off; every physics step (0.004 s):
    markers along their velocities, applies multi-direct-forcing immersed boundary and streams/collides;
 4. the marker forces, averaged over the substeps, become a force and torque per link (skinning weights),
    plus the inertial feedback below, into `xfrc_applied`; MuJoCo integrates the links with the PD servo
-   (RK4, `mujoco_substeps` steps of physics_dt / mujoco_substeps, the wrench held). With
-   `coupling_intervals` n > 1 the physics step is cut into n intervals, each of 1/n of its finest LBM
-   steps: the body moves (`mujoco_substeps` MuJoCo steps) and is posed again after each, on the wrench of
-   that interval.
+   (RK4, `mujoco_substeps` steps, the wrench held). With `coupling_intervals` n > 1 the physics step is
+   cut into n intervals, each of 1/n of its finest LBM steps: after each the body moves on that
+   interval's wrench (`mujoco_substeps` RK4 steps) and is posed again (n = 0: every finest step).
 
 Stability of the explicit coupling (neutrally buoyant links, DESIGN.md §3). The immersed boundary force
 contains the reaction of the fluid the body accelerates: that inside the skin (mass = the link's own,

@@ -43,8 +43,8 @@ that the step will stream (the stepper's `post_at` / `store_at` find them in eit
    body, not to the fluid; measured in the fish's C-start (D3Q19, 0.02 m, closed box) it broke the fluid's
    momentum change against the body's impulse by 0.3 kg m/s by t = 0.4 s, the size of the body's momentum,
    where this form closes it to round-off (for a translating body the extra term cancels between the
-   front and the back). Plus the momentum of the nodes
-   covered (to the body) and of the nodes refilled (from the body, less what a swept node held before;
+   front and the back). Plus the momentum of the nodes covered (to the body) and of the nodes refilled
+   (from the body, less what a swept node held before, if it was fluid, not also just uncovered;
    Aidun, Lu & Ding 1998, JFM 373:287), summed per part as a force and a moment about the part's
    reference point in 64-bit fixed point: integer sums do not depend on the order of the atomic adds, so
    CPU and GPU runs are deterministic. `take_impulse()` returns the sums (momentum given to each part,
@@ -494,7 +494,7 @@ class SharpBoundary:
             j_old += c * self.st.post_at(f, self.ip, p, ph, i, cell)
             j_new += c * g
             self.st.store_at(f, self.ip, p, ph, i, cell, g)
-        if not swept:  # an uncovered node held no fluid
+        if (self.mark[cell] & UNCOVERED) != 0:  # it was solid (uncovered, perhaps swept too): no fluid
             j_old *= 0.0
         self._book(k, pf, j_old - j_new)
 

@@ -105,6 +105,33 @@ def test_two_coupling_intervals_bend_the_fish_alike_with_less_momentum_in_transi
     assert in_transit[2] < 0.8 * in_transit[1]
 
 
+@pytest.mark.slow
+def test_skin_books_every_change_of_the_fluids_momentum():
+    """Closed box, 3-D, dx 0.01 m, the body moved every finest step: over each physics step the fluid's
+    momentum change is minus the impulse the skin booked. A node both uncovered by the hull and swept past
+    the fin (at their junction) was booked as if it had held fluid: 5.9e-4 kg m/s lost at t = 0.097 s."""
+    from fidelity.lbm.cases import fish as cases
+
+    fish = cases._physics("D3Q19", 0.01, nu=cases.NU, boundary="periodic", follow=False, window=(1.28, 1.28),
+                          body="sharp", coupling_intervals=0)
+    fish.reset()
+    booked, take = np.zeros(3), fish.sharp.take_impulse
+
+    def booking():
+        out = take()
+        booked[:] += out[:, :3].sum(axis=0) * fish._force_scale * fish.near_units.dt  # N s
+        return out
+
+    fish.sharp.take_impulse = booking
+    before = fish.fluid_momentum()
+    for k in range(30):
+        booked[:] = 0.0
+        fish.step(cases.c_start(k * cases.PHYSICS_DT))
+        after = fish.fluid_momentum()
+        assert np.abs(after - before + booked).max() < 2e-6, f"physics step {k}: {after - before + booked}"
+        before = after
+
+
 def test_coupling_intervals_must_divide_the_physics_step():
     from fidelity.lbm.physics import LBMFishPhysics, make_config
 

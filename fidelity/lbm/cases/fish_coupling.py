@@ -42,8 +42,8 @@ def coupling(quick: bool, out: Path, preset: str = "refined", lattice: str = "D2
     """Rows of the module doc; quick: preset "cpu" (0.02 m), intervals 1 and 2, two members."""
     if quick:
         preset, intervals, members = "cpu", "1,2", 2
-    factor_list = [float(f) for f in factors.split(",")]
-    interval_list = [int(n) for n in intervals.split(",")]
+    factor_list = [float(f) for f in str(factors).split(",")]  # `--set factors=2` arrives as a number
+    interval_list = [int(n) for n in str(intervals).split(",")]
     runs = {}  # (intervals, factor) -> (members, len(METRICS))
     table = {"intervals": [], "added_mass": [], "start_heading_deg": [], **{m: [] for m in METRICS}}
     for n in interval_list:

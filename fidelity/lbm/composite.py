@@ -15,10 +15,9 @@ from dataclasses import replace
 import numpy as np
 from PIL import Image, ImageDraw
 
+from fidelity.body import BODY_LENGTH
 from fidelity.lbm import render as fr
 
-BODY_LENGTH = 0.32  # m, the scale bar
-UNITS = {"vorticity": "1/s", "speed": "m/s"}
 BAR_RGB = (255, 255, 255)
 
 
@@ -87,7 +86,7 @@ def _colour_bar(image: Image.Image, kind: str, vmax: float) -> None:
     draw.rectangle((left - 1, top - 1, left + bar_w, top + bar_h), outline=BAR_RGB)
     draw.text((left + bar_w + 3, top - 6), f"{vmax:g}", fill=BAR_RGB, font=font)
     draw.text((left + bar_w + 3, top + bar_h - 6), f"{lo:g}", fill=BAR_RGB, font=font)
-    draw.text((left - 4, top + bar_h + 6), UNITS[kind], fill=BAR_RGB, font=font)
+    draw.text((left - 4, top + bar_h + 6), fr.UNITS[kind], fill=BAR_RGB, font=font)
 
 
 def _scale_bar(image: Image.Image, points: np.ndarray) -> None:

@@ -58,7 +58,7 @@ from fidelity.lbm.fish_surface import FishSurface, link_heights, profile_from_mo
 from fidelity.lbm.geometry import MarkerSet
 from fidelity.lbm.immersed import ImmersedBoundary
 from fidelity.lbm.refine import RefinedLBM, round_patch
-from fidelity.lbm.render import FIELD_KINDS, field_frame, outline_from_sides
+from fidelity.lbm.render import FIELD_KINDS, UNITS, field_frame, outline_from_sides
 from fidelity.lbm.sharp import SharpBoundary
 from fidelity.lbm.solver import LBMDivergenceError
 from fidelity.lbm.units import Units
@@ -596,10 +596,9 @@ class LBMFishPhysics(FishBody):
             return composite_frame(self, kind, width, height, camera=view, vmax=vmax, overlay=overlay,
                                    label=(overlay.label if overlay is not None and overlay.label else
                                           f"t = {self.data.time:.2f} s  {kind}"))
-        unit = "1/s" if camera == "vorticity" else "m/s"
         return field_frame(self.field(camera), self.window.extent(), camera, outline=self.outline(),
                            vmax=vmax, width=width, height=height,
-                           label=f"t = {self.data.time:.2f} s  {camera} (scale {vmax:g} {unit})")
+                           label=f"t = {self.data.time:.2f} s  {camera} (scale {vmax:g} {UNITS[camera]})")
 
     def _check_mach(self, lattice_velocity: np.ndarray) -> None:
         fastest = float(np.sqrt((lattice_velocity**2).sum(axis=1).max()))

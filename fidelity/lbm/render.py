@@ -25,6 +25,7 @@ import numpy as np
 from PIL import Image, ImageDraw, ImageFont
 
 FIELD_KINDS = ("vorticity", "speed")
+UNITS = {"vorticity": "1/s", "speed": "m/s"}  # of each field kind's values
 _COLORMAPS = {"vorticity": "RdBu_r", "speed": "viridis"}  # diverging, white at 0 / sequential
 _LUT_SIZE = 253  # odd: the middle entry is exactly the colormap's centre (vorticity 0)
 _PAD_INDEX, _OUTLINE_INDEX = _LUT_SIZE, _LUT_SIZE + 1  # extra rows of the lookup table

@@ -24,15 +24,15 @@ def measure(preset: str, steps: int, threads: int, seed: int = 0) -> dict:
 
     cfg = {**load_presets()[preset], "env": {"sim": "mujoco"}}
     torch.set_num_threads(threads)
-    venv, eval_env = make_envs(cfg, seed)
+    envs = make_envs(cfg, seed)
+    venv = envs.venv
     model = SAC("MlpPolicy", venv, policy_kwargs={"net_arch": cfg["net_arch"]}, seed=seed, device="cpu",
                 **cfg["sac"])
     model.learn(total_timesteps=cfg["sac"]["learning_starts"] + 8 * cfg["n_envs"])  # fill the buffer
     t0 = time.perf_counter()
     model.learn(total_timesteps=steps, reset_num_timesteps=False)
     wall = time.perf_counter() - t0
-    venv.close()
-    eval_env.close()
+    envs.close()
     updates = steps / cfg["n_envs"] * cfg["sac"]["gradient_steps"] / cfg["sac"]["train_freq"]
     return {"env_steps_per_s": steps / wall, "updates_per_s": updates / wall, "n_envs": cfg["n_envs"],
             "gradient_steps": cfg["sac"]["gradient_steps"], "batch_size": cfg["sac"]["batch_size"],

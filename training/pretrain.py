@@ -9,7 +9,8 @@ Presets and every SAC setting live in training/hparams.yaml; `--config FILE` ove
 (same structure), the flags below override those. The run folder layout is described in
 `training.runs`; `tensorboard --logdir runs/` shows the curves while it trains. Fidelity options
 (`fidelity.cli`): --fluid-model/--fluid-config/--randomize for MuJoCo, --resolution/--lattice/--lbm KEY=VALUE
-for the LBM. LBM envs run in parallel processes (`SubprocVecEnv`), one Taichi runtime each.
+for the LBM. Several LBM envs run in worker processes, one Taichi runtime each, and `--workers N
+[--ray-address ADDR]` puts N envs in local processes or on Ray actors (`training.workers`).
 """
 
 from __future__ import annotations
@@ -37,6 +38,18 @@ from training.runs import (
     start_run,
 )
 from training.versions import versions
+from training.workers import (
+    Hosting,
+    WorkerError,
+    add_worker_args,
+    check_worker_args,
+    default_threads,
+    evaluate_on_workers,
+    hosting,
+    make_workers,
+    nominal,
+    resume_hosting,
+)
 
 HPARAMS = Path(__file__).with_name("hparams.yaml")
 
@@ -72,6 +85,7 @@ class Args:
     config: Path | None
     resume: Path | None
     device: str
+    hosting: argparse.Namespace  # the worker flags (training.workers)
 
 
 def parse_args(argv: list[str] | None, prog: str = "python -m training.pretrain") -> Args:
@@ -85,6 +99,7 @@ def parse_args(argv: list[str] | None, prog: str = "python -m training.pretrain"
     p.add_argument("--out", type=Path,
                    help="new run folder (default runs/pretrain/<time>_<sim>_<preset>_s<seed>)")
     p.add_argument("--n-envs", type=int, help="parallel envs (default: the preset's)")
+    add_worker_args(p)
     p.add_argument("--config", type=Path, help="YAML file overriding preset keys")
     p.add_argument("--resume", type=Path, metavar="RUN_DIR", help="continue a run from its last checkpoint")
     p.add_argument("--device", default="cpu", help="torch device (default cpu)")
@@ -93,12 +108,14 @@ def parse_args(argv: list[str] | None, prog: str = "python -m training.pretrain"
         p.error("--total-steps must be positive")
     if ns.n_envs is not None and ns.n_envs <= 0:
         p.error("--n-envs must be positive")
+    check_worker_args(p, ns)
     fidelity = fidelity_options(ns)
     if ns.resume is not None and (ns.out is not None or ns.config is not None or fidelity):
         p.error("--resume continues a run with its own config.yaml; do not combine it with --out, --config "
                 "or fidelity options")
     return Args(sim=ns.sim, fidelity=fidelity, preset=ns.preset, total_steps=ns.total_steps, seed=ns.seed,
-                out=ns.out, n_envs=ns.n_envs, config=ns.config, resume=ns.resume, device=ns.device)
+                out=ns.out, n_envs=ns.workers or ns.n_envs, config=ns.config, resume=ns.resume,
+                device=ns.device, hosting=ns)
 
 
 def preset_config(preset: str, config: Path | None, total_steps: int | None,
@@ -119,32 +136,60 @@ def preset_config(preset: str, config: Path | None, total_steps: int | None,
 def resolve_config(args: Args) -> dict:
     """The full run configuration: preset, then --config file, then flags."""
     cfg, _ = preset_config(args.preset, args.config, args.total_steps, args.n_envs)
+    host = hosting(args.sim, int(cfg["n_envs"]), args.hosting)
     return {"preset": args.preset, "seed": args.seed, "device": args.device,
-            "env": {"sim": args.sim, **args.fidelity}, **cfg, "versions": versions()}
+            "env": {"sim": args.sim, **args.fidelity}, **cfg, "workers": host and host.config(),
+            "versions": versions()}
 
 
-def make_envs(cfg: dict, seed: int):
-    """Training VecEnv (each env in a Monitor, for episode stats) and a single evaluation env.
+class RunEnvs:
+    """A run's training VecEnv and its evaluation episodes: in a nominal env of their own in this process
+    (`eval_env`), or spread over the workers (eval_env None)."""
 
-    MuJoCo envs step in this process (DummyVecEnv: microseconds per step). Several LBM envs run in
-    subprocesses (SubprocVecEnv, started with "spawn": each builds its own Taichi runtime, its kernels
-    from the offline cache).
+    def __init__(self, venv, n_directions: int, eval_env=None):
+        self.venv, self.n_directions, self.eval_env = venv, n_directions, eval_env
+
+    @property
+    def parallel_episodes(self) -> int:
+        """Evaluation episodes that run at once."""
+        return 1 if self.eval_env is not None else self.venv.num_envs
+
+    def evaluate(self, model, n_directions: int | None = None) -> dict:
+        """`evaluate_policy_on_directions`'s figures for `model` (n_directions: the run's)."""
+        n = n_directions or self.n_directions
+        if self.eval_env is None:
+            return evaluate_on_workers(self.venv, model.policy, n)
+        return evaluate_policy_on_directions(model, self.eval_env, n)
+
+    def close(self) -> None:
+        self.venv.close()
+        if self.eval_env is not None:
+            self.eval_env.close()
+
+
+def make_envs(cfg: dict, seed: int) -> RunEnvs:
+    """The run's envs, env i seeded seed + i (each in a Monitor, for episode stats), evaluations seeded
+    seed + 10,000.
+
+    MuJoCo envs step in this process (DummyVecEnv: microseconds per step), evaluations in a nominal env (no
+    domain randomization). With `workers` in the config (--workers, or several LBM envs) each env steps in
+    a worker process, and the evaluation episodes are spread over them (`training.workers`).
     """
     import gymnasium
     from stable_baselines3.common.env_util import make_vec_env
-    from stable_baselines3.common.vec_env import SubprocVecEnv
 
     import training  # noqa: F401  (registers the env)
 
-    options = dict(cfg["env"])
-    parallel = options["sim"] == "lbm" and int(cfg["n_envs"]) > 1
-    venv = make_vec_env("FishFastStart-v0", n_envs=cfg["n_envs"], seed=seed, env_kwargs=options,
-                        vec_env_cls=SubprocVecEnv if parallel else None,
-                        vec_env_kwargs={"start_method": "spawn"} if parallel else None)
-    # evaluations measure the nominal fidelity: no domain randomization
-    eval_env = gymnasium.make("FishFastStart-v0", **{k: v for k, v in options.items() if k != "randomize"})
+    options, n_envs, n_directions = dict(cfg["env"]), int(cfg["n_envs"]), int(cfg["eval_directions"])
+    host = cfg.get("workers")
+    if host is None and options["sim"] == "lbm" and n_envs > 1:  # a run from before training.workers
+        host = Hosting(threads=default_threads(n_envs)).config()
+    if host is not None:
+        return RunEnvs(make_workers(options, n_envs, seed, Hosting.from_config(host)), n_directions)
+    venv = make_vec_env("FishFastStart-v0", n_envs=n_envs, seed=seed, env_kwargs=options)
+    eval_env = gymnasium.make("FishFastStart-v0", **nominal(options))
     eval_env.reset(seed=seed + 10_000)
-    return venv, eval_env
+    return RunEnvs(venv, n_directions, eval_env)
 
 
 def check_fidelity(env_options: dict) -> None:
@@ -172,10 +217,12 @@ def new_sac(cfg: dict, venv, run_dir: Path):
                verbose=0, **cfg["sac"])
 
 
-def estimate_wall_time(model, venv, eval_env, cfg: dict, remaining: int) -> str:
-    """Time one episode of the training envs (stepped together, random actions) and one evaluation
-    episode, each after a first step (which compiles the LBM kernels); extrapolate to `remaining` env
-    steps and their evaluations (gradient updates not included)."""
+def estimate_wall_time(model, envs: RunEnvs, cfg: dict, remaining: int) -> str:
+    """Time one episode of the training envs (stepped together, random actions, after a first step, which
+    compiles the LBM kernels) and one round of evaluation episodes (as many as run at once); extrapolate
+    to `remaining` env steps and their evaluations (gradient updates not included)."""
+    venv = envs.venv
+
     def random_actions():
         return [venv.action_space.sample() for _ in range(venv.num_envs)]
 
@@ -187,16 +234,19 @@ def estimate_wall_time(model, venv, eval_env, cfg: dict, remaining: int) -> str:
         steps += 1
         done = any(venv.step(random_actions())[2])
     step_s = (time.perf_counter() - t0) / steps  # one step of all envs together
-    eval_env.reset()
-    eval_env.step(eval_env.action_space.sample())
+    if envs.eval_env is not None:  # its first step compiles
+        envs.eval_env.reset()
+        envs.eval_env.step(envs.eval_env.action_space.sample())
     t0 = time.perf_counter()
-    evaluate_policy_on_directions(model, eval_env, 1)
-    eval_s = time.perf_counter() - t0
+    envs.evaluate(model, envs.parallel_episodes)
+    round_s = time.perf_counter() - t0
     evals = remaining // int(cfg["eval_every"]) + 1
-    total = remaining / venv.num_envs * step_s + evals * int(cfg["eval_directions"]) * eval_s
-    return (f"one control step of {venv.num_envs} env(s) together {1e3 * step_s:.0f} ms, one evaluation "
-            f"episode {eval_s:.1f} s: {remaining} env steps and {evals} evaluations of "
-            f"{cfg['eval_directions']} episodes take about {_duration(total)}, plus the gradient updates")
+    rounds = -(-int(cfg["eval_directions"]) // envs.parallel_episodes)
+    total = remaining / venv.num_envs * step_s + evals * rounds * round_s
+    return (f"one control step of {venv.num_envs} env(s) together {1e3 * step_s:.0f} ms, "
+            f"{envs.parallel_episodes} evaluation episode(s) together {round_s:.1f} s: {remaining} env steps "
+            f"and {evals} evaluations of {cfg['eval_directions']} episodes take about {_duration(total)}, "
+            "plus the gradient updates")
 
 
 def _duration(seconds: float) -> str:
@@ -222,7 +272,8 @@ def train(run_dir: Path, cfg: dict, resume: bool, new_model=new_sac, algorithm=N
             print(f"logs cut back to the checkpoint at {start_steps} env steps; "
                   f"what the stopped process logged after it is kept in {discarded}")
     remaining = int(cfg["total_steps"]) - start_steps
-    venv, eval_env = make_envs(cfg, seed=int(cfg["seed"]) + start_steps)
+    envs = make_envs(cfg, seed=int(cfg["seed"]) + start_steps)
+    venv = envs.venv
     if resume:
         model = algorithm.load(model_path, env=venv, device=cfg["device"])
         model.load_replay_buffer(buffer_path)
@@ -230,20 +281,24 @@ def train(run_dir: Path, cfg: dict, resume: bool, new_model=new_sac, algorithm=N
     else:
         model = new_model(cfg, venv, run_dir)
     checkpoint = CheckpointCallback(run_dir, int(cfg["checkpoint_every"]))
-    evaluation = EvalCallback(run_dir, eval_env, int(cfg["eval_every"]), int(cfg["eval_directions"]))
+    evaluation = EvalCallback(run_dir, envs.evaluate, int(cfg["eval_every"]))
     if not resume:  # the untrained (or pretrained) policy: the learning curve's first point, at step 0
         evaluation.evaluate(model)
     if remaining > 0:
         if cfg["env"]["sim"] != "mujoco":
-            print(f"timing: {estimate_wall_time(model, venv, eval_env, cfg, remaining)}", flush=True)
-        model.learn(total_timesteps=remaining, reset_num_timesteps=not resume, tb_log_name="sac",
-                    callback=[EpisodeLogCallback(run_dir), evaluation, checkpoint], progress_bar=True)
+            print(f"timing: {estimate_wall_time(model, envs, cfg, remaining)}", flush=True)
+        try:
+            model.learn(total_timesteps=remaining, reset_num_timesteps=not resume, tb_log_name="sac",
+                        callback=[EpisodeLogCallback(run_dir), evaluation, checkpoint], progress_bar=True)
+        except WorkerError as err:
+            envs.close()
+            raise WorkerError(f"{err}. The run's last checkpoint is kept: continue it with --resume "
+                              f"{run_dir}") from err
         checkpoint.save()
     print(f"evaluation at {model.num_timesteps} env steps: {evaluation.evaluate(model)}")
     final = run_dir / "model.zip"
     save_model(model, final)
-    venv.close()
-    eval_env.close()
+    envs.close()
     return final
 
 
@@ -252,7 +307,8 @@ def main(argv: list[str] | None = None) -> int:
     try:
         if args.resume is not None:
             run_dir = args.resume
-            final = train(run_dir, resume_config(run_dir, args.total_steps), resume=True)
+            config = resume_hosting(run_dir, resume_config(run_dir, args.total_steps), args.hosting)
+            final = train(run_dir, config, resume=True)
         else:
             cfg = resolve_config(args)
             check_fidelity(cfg["env"])

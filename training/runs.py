@@ -233,39 +233,48 @@ class EpisodeLogCallback(BaseCallback):
         return True
 
 
-def evaluate_policy_on_directions(model, env, n_directions: int) -> dict:
-    """Deterministic episodes from heading 0 towards `n_directions` escape directions over [-pi, pi).
+def escape_directions(n_directions: int) -> list[float]:
+    """The evaluation's escape directions (rad): the centres of n equal sectors of [-pi, pi)."""
+    return [-math.pi + (k + 0.5) * 2 * math.pi / n_directions for k in range(n_directions)]
 
-    Returns mean/std return, mean |final heading error| (deg) and mean CoM displacement along the
-    escape direction (m).
-    """
-    returns, errors, displacements = [], [], []
-    for k in range(n_directions):
-        escape = -math.pi + (k + 0.5) * 2 * math.pi / n_directions
-        obs, _ = env.reset(options={"heading": 0.0, "escape_direction": escape})
-        start = env.unwrapped.state.com_pos.copy()
-        total, done = 0.0, False
-        while not done:
-            action, _ = model.predict(obs, deterministic=True)
-            obs, reward, terminated, truncated, info = env.step(action)
-            total += reward
-            done = terminated or truncated
-        state = env.unwrapped.state
-        returns.append(total)
-        errors.append(abs(math.degrees(info["phi"])))
-        displacements.append(float((state.com_pos - start) @ np.array([math.cos(escape), math.sin(escape)])))
+
+def direction_episode(model, env, escape: float) -> tuple[float, float, float]:
+    """One deterministic episode of `model` (an SB3 model or policy) from heading 0 towards `escape`
+    (rad): its return, |final heading error| (deg) and CoM displacement along the escape direction (m)."""
+    obs, _ = env.reset(options={"heading": 0.0, "escape_direction": escape})
+    start = env.unwrapped.state.com_pos.copy()
+    total, done = 0.0, False
+    while not done:
+        action, _ = model.predict(obs, deterministic=True)
+        obs, reward, terminated, truncated, info = env.step(action)
+        total += reward
+        done = terminated or truncated
+    along = np.array([math.cos(escape), math.sin(escape)])
+    return total, abs(math.degrees(info["phi"])), float((env.unwrapped.state.com_pos - start) @ along)
+
+
+def summarize_directions(results: list[tuple[float, float, float]]) -> dict:
+    """Mean/std return, mean |final heading error| (deg) and mean displacement (m) of `direction_episode`s."""
+    returns, errors, displacements = (np.array(column) for column in zip(*results, strict=True))
     return {"mean_return": float(np.mean(returns)), "std_return": float(np.std(returns)),
             "mean_abs_heading_error_deg": float(np.mean(errors)),
             "mean_displacement_m": float(np.mean(displacements))}
 
 
-class EvalCallback(BaseCallback):
-    """Every `every` env steps: `evaluate_policy_on_directions` -> eval.csv and TensorBoard."""
+def evaluate_policy_on_directions(model, env, n_directions: int) -> dict:
+    """Deterministic episodes from heading 0 towards `n_directions` escape directions over [-pi, pi):
+    `summarize_directions` of their `direction_episode`s."""
+    return summarize_directions([direction_episode(model, env, e) for e in escape_directions(n_directions)])
 
-    def __init__(self, run_dir: Path, env, every: int, n_directions: int):
+
+class EvalCallback(BaseCallback):
+    """Every `every` env steps: `evaluate(model)` (a dict of figures: `evaluate_policy_on_directions`)
+    -> eval.csv and TensorBoard."""
+
+    def __init__(self, run_dir: Path, evaluate, every: int):
         super().__init__()
         self.path = run_dir / "eval.csv"
-        self.env, self.every, self.n_directions = env, every, n_directions
+        self.run, self.every = evaluate, every
         self._last = 0
         # wall time continues across resumed sessions: start from the last logged value
         previous = read_csv(self.path)
@@ -290,7 +299,7 @@ class EvalCallback(BaseCallback):
         if previous and int(previous[-1]["timesteps"]) == model.num_timesteps:
             row = previous[-1]
             return {key: float(value) for key, value in row.items() if key not in ("timesteps", "wall_s")}
-        result = evaluate_policy_on_directions(model, self.env, self.n_directions)
+        result = self.run(model)
         append_csv(self.path, {"timesteps": model.num_timesteps,
                                "wall_s": round(time.perf_counter() - self._t0, 1), **result})
         return result

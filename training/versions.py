@@ -15,7 +15,7 @@ from importlib import metadata
 PACKAGE = "fishstart"
 
 
-def direct_dependencies(extras: tuple[str, ...] = ("test",)) -> list[str]:
+def direct_dependencies(extras: tuple[str, ...] = ("test", "cluster")) -> list[str]:
     """Names of the package's requirements: the core ones and those of `extras`."""
     names = []
     for req in metadata.requires(PACKAGE) or []:

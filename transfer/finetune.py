@@ -3,6 +3,7 @@
     python -m transfer.finetune --init runs/pretrain/<run> --sim lbm --resolution refined
     python -m transfer.finetune --init runs/pretrain/<run>/model.zip --buffer 0.1 --critic-warmup 2000
     python -m transfer.finetune --resume runs/finetune/<run>            # continue a killed run
+    python -m transfer.finetune --init runs/pretrain/<run> --workers 8 --ray-address auto   # on Ray
 
 The pretrained actor, critics, target critics and entropy temperature are loaded into the LBM env; the
 run folder is that of training.pretrain (config.yaml with versions and the --init provenance, checkpoints
@@ -42,6 +43,7 @@ from training.env import action_space, observation_space
 from training.pretrain import check_fidelity, load_presets, preset_config, train
 from training.runs import RunError, latest_checkpoint, read_config, resume_config, start_run
 from training.versions import versions
+from training.workers import add_worker_args, check_worker_args, hosting, resume_hosting
 from transfer import replay
 
 
@@ -124,6 +126,7 @@ def parse_args(argv: list[str] | None) -> argparse.Namespace:
     p.add_argument("--config", type=Path, help="YAML file overriding preset keys")
     p.add_argument("--total-steps", type=int, help="env steps in the new fidelity (default: the preset's)")
     p.add_argument("--n-envs", type=int, help="parallel envs, one process each for the LBM")
+    add_worker_args(p)
     p.add_argument("--seed", type=int, default=0, help="random seed (default 0)")
     p.add_argument("--buffer", type=parse_buffer, default="drop", help="keep, drop (default) or FRACTION")
     p.add_argument("--critic-warmup", type=int, default=1000, metavar="STEPS",
@@ -140,6 +143,8 @@ def parse_args(argv: list[str] | None) -> argparse.Namespace:
             p.error(f"--{name.replace('_', '-')} must be positive")
     if ns.critic_warmup < 0:
         p.error("--critic-warmup must be >= 0")
+    check_worker_args(p, ns)
+    ns.n_envs = ns.workers or ns.n_envs
     if ns.resume is None and ns.init is None:
         p.error("give --init RUN_DIR|MODEL.zip (the pretrained policy), or --resume RUN_DIR")
     if ns.resume is not None and (ns.init is not None or ns.out is not None or ns.config is not None
@@ -163,9 +168,10 @@ def resolve_config(args: argparse.Namespace, init: Init, init_data: dict) -> dic
         "buffer": args.buffer, "critic_warmup": args.critic_warmup,
         "learning_rate": args.learning_rate or float(init_data["learning_rate"]), "ent_coef": args.ent_coef,
     }
+    host = hosting(args.sim, int(cfg["n_envs"]), args)
     return {"preset": args.preset, "seed": args.seed, "device": args.device,
-            "env": {"sim": args.sim, **fidelity_options(args)}, **cfg, "finetune": provenance,
-            "versions": versions()}
+            "env": {"sim": args.sim, **fidelity_options(args)}, **cfg, "workers": host and host.config(),
+            "finetune": provenance, "versions": versions()}
 
 
 def check_init(init: Init, init_data: dict, cfg: dict) -> None:
@@ -257,8 +263,8 @@ def main(argv: list[str] | None = None) -> int:
     args = parse_args(argv)
     try:
         if args.resume is not None:
-            final = train(args.resume, resume_config(args.resume, args.total_steps), resume=True,
-                          algorithm=FinetuneSAC)
+            config = resume_hosting(args.resume, resume_config(args.resume, args.total_steps), args)
+            final = train(args.resume, config, resume=True, algorithm=FinetuneSAC)
         else:
             init = Init.find(args.init)
             init_data = read_init(init)

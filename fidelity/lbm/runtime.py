@@ -22,6 +22,7 @@ import taichi as ti
 ARCHS = ("cpu", "auto", "cuda", "vulkan", "metal")
 CACHE_DIR = Path(__file__).resolve().parents[2] / ".taichi_cache"
 _state: dict = {}
+_default_threads: list[int | None] = [None]
 
 
 def init(arch: str = "cpu", threads: int | None = None, seed: int = 0, debug: bool = False,
@@ -29,8 +30,9 @@ def init(arch: str = "cpu", threads: int | None = None, seed: int = 0, debug: bo
     """Initialise Taichi once; returns the backend actually in use ("x64", "cuda", ...).
 
     arch: "cpu" (default), "cuda", "vulkan", "metal", or "auto" (the first GPU backend present, else CPU).
-    threads: CPU threads (default: all cores). seed: Taichi's random seed (the fluid kernels use no
-    randomness and no order-dependent atomic sums, so CPU runs are bit-reproducible).
+    threads: CPU threads (default: `set_default_threads`'s, else all cores). seed: Taichi's random seed
+    (the fluid kernels use no randomness and no order-dependent atomic sums, so CPU runs are
+    bit-reproducible).
     pin_threads: pin Taichi's CPU threads to distinct cores (module doc); default: when Taichi uses all the
     CPUs the process may use (threads None or equal to their number) on a CPU backend.
     """
@@ -49,6 +51,7 @@ def init(arch: str = "cpu", threads: int | None = None, seed: int = 0, debug: bo
                   offline_cache=True, debug=debug, log_level=ti.WARN)
     if "TI_OFFLINE_CACHE_FILE_PATH" not in os.environ:  # Taichi reads the variable itself
         kwargs["offline_cache_file_path"] = str(CACHE_DIR)
+    threads = _default_threads[0] if threads is None else threads
     if threads is not None:
         kwargs["cpu_max_num_threads"] = int(threads)
     started = _thread_ids()
@@ -100,6 +103,14 @@ def _memoize_frontend_sources() -> None:
     # kernel_impl copies the source lines it gets into a new list, so sharing the cached one is safe
     kernel_impl.getsourcelines = functools.lru_cache(maxsize=None)(kernel_impl.getsourcelines)
     kernel_impl.getsourcefile = functools.lru_cache(maxsize=None)(kernel_impl.getsourcefile)
+
+
+def set_default_threads(threads: int | None) -> None:
+    """The CPU threads `init` uses when its caller names none (None: all cores): a worker process that
+    shares the machine with others (training.workers) sets it before its env builds the solver."""
+    if _state:
+        raise RuntimeError("Taichi is already initialised; set its threads before the first solver")
+    _default_threads[0] = None if threads is None else int(threads)
 
 
 def requested_arch() -> str:

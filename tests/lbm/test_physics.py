@@ -34,7 +34,7 @@ def test_spaces_match_the_mujoco_env():
         assert np.array_equal(a.low, b.low) and np.array_equal(a.high, b.high)
 
 
-@pytest.mark.parametrize("lattice", ["D2Q9", "D3Q19"])
+@pytest.mark.parametrize("lattice", ["D2Q9", pytest.param("D3Q19", marks=pytest.mark.slow)])  # 65 s cold
 def test_env_checkers_pass(lattice):
     env = gymnasium.make("FishFastStart-v0", sim="lbm", lattice=lattice, render_mode="rgb_array",
                          render_size=(64, 48), **TINY)

@@ -41,8 +41,10 @@ def random_state(solver, seed=0, du=0.02, drho=0.01):
     solver.initialize(1 + drho * rng.standard_normal(solver.shape), vel)
 
 
-@pytest.mark.parametrize("x_faces", ["periodic", "far_field"])
-@pytest.mark.parametrize("lattice,shape", [("D2Q9", (16, 6)), ("D3Q19", (16, 6, 5))])
+@pytest.mark.parametrize("lattice,shape,x_faces", [
+    ("D2Q9", (16, 6), "periodic"), ("D3Q19", (16, 6, 5), "periodic"), ("D2Q9", (16, 6), "far_field"),
+    pytest.param("D3Q19", (16, 6, 5), "far_field", marks=pytest.mark.slow),  # 46 s of compiling from cold
+])
 def test_periodic_bgk_with_force_matches_numpy_reference(lattice, shape, x_faces):
     """Also with far-field x faces: set by lane masks on the rows away from the y/z faces, cell by cell on
     the others."""

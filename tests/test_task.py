@@ -107,3 +107,14 @@ def test_action_scaling_and_clipping():
         task.action_to_targets(np.array([0.0, np.nan, 0, 0, 0]))
     with pytest.raises(ValueError, match="shape"):
         task.action_to_targets(np.zeros(4))
+
+
+def test_the_observation_table_makes_the_slices_and_the_bounds():
+    from training.env import observation_space
+    from training.task import OBS_SIZE, OBS_SLICE, OBSERVATION
+
+    assert OBS_SIZE == 17 and [f.name for f in OBSERVATION] == list(OBS_SLICE)
+    assert [OBS_SLICE[f.name].stop - OBS_SLICE[f.name].start for f in OBSERVATION] == [2, 1, 2, 5, 5, 1, 1]
+    space = observation_space()
+    assert space.shape == (17,) and np.all(space.low[OBS_SLICE["J"]] == np.float32(-np.pi))
+    assert space.low[15] == 0.0 and space.high[16] == 1.0 and np.isinf(space.high[OBS_SLICE["Jdot"]]).all()

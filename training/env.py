@@ -13,24 +13,17 @@ fix either, and `reset(options={"heading": ..., "escape_direction": ...})` sets 
 
 from __future__ import annotations
 
-import math
-
 import gymnasium as gym
 import numpy as np
 
 from fidelity import make_physics
 from fidelity.base import FishState
-from training.task import ACTION_SIZE, FastStartTask, TaskConfig
-
-_INF = np.inf
-OBS_LOW = np.array([-1, -1, -_INF, -_INF, -_INF] + [-math.pi] * 5 + [-_INF] * 5 + [0, 0], dtype=np.float32)
-OBS_HIGH = -OBS_LOW
-OBS_HIGH[15:] = 1.0
+from training.task import ACTION_SIZE, FastStartTask, TaskConfig, observation_bounds
 
 
 def observation_space() -> gym.spaces.Box:
-    """The 17-D state of the paper (training.task), the same for every fidelity."""
-    return gym.spaces.Box(OBS_LOW, OBS_HIGH, dtype=np.float32)
+    """The 17-D state of the paper (training.task.OBSERVATION), the same for every fidelity."""
+    return gym.spaces.Box(*observation_bounds(), dtype=np.float32)
 
 
 def action_space() -> gym.spaces.Box:
@@ -66,20 +59,18 @@ class FishFastStartEnv(gym.Env):
         unknown = set(options) - set(self._fixed)
         if unknown:
             raise ValueError(f"unknown reset option(s) {sorted(unknown)}; use 'heading', 'escape_direction'")
-        heading = options["heading"]
-        if heading is None:
-            heading = self.np_random.uniform(-math.pi, math.pi)
-        escape = options["escape_direction"]
-        if escape is None:
-            escape = heading + self.np_random.uniform(-math.pi, math.pi)
-        self.state = self.physics.reset(seed=seed, heading=float(heading))
-        self.task.reset_episode(self.state, float(escape))
+        heading, escape = self.task.draw_episode(self.np_random, options["heading"],
+                                                 options["escape_direction"])
+        self.state = self.physics.reset(seed=seed, heading=heading)
+        self.task.reset_episode(self.state, escape)
         return self.task.observe(self.state), self._info({})
 
     def step(self, action):
         targets = self.task.action_to_targets(action)
         self.state = self.physics.step(targets)
         reward, terms = self.task.update(self.state)
+        # T_max ends the task (its last step pays the terminal reward w3): a termination, not a time-limit
+        # truncation, so SAC does not bootstrap past it
         return self.task.observe(self.state), reward, self.task.done, False, self._info(terms)
 
     def _info(self, terms: dict) -> dict:

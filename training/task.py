@@ -10,16 +10,11 @@ rewards r_II = w2 (v . p) with v the centre-of-mass velocity (m/s) and p the uni
 (world frame). Every step pays -w0 |Jdot|^2 (rad/s), and the last step adds w3 (X_T - X_0) . p with
 X the centre-of-mass position (m).
 
-Observation (17 values, float32, SI units):
-    [0:2]   p, unit escape direction in the head frame (x forward, y to the left)
-    [2]     omega, yaw rate of the head link, rad/s
-    [3:5]   v, centre-of-mass velocity in the head frame, m/s
-    [5:10]  J, joint angles head to tail, rad
-    [10:15] Jdot, joint velocities, rad/s
-    [15]    tau, stage-time progress in [0, 1]: t / T_max in Stage I; in Stage II
-            (t - t_switch) / (T_max - t_switch), which reaches 1 at the episode's end
-    [16]    sigma, stage flag: 0 in Stage I, 1 in Stage II
+Observation (Eq. 5): the 17 float32 values of `OBSERVATION`, one row per field (name, size, bounds,
+unit, meaning), which also gives `observe` its slices and the env its observation space.
 Action: 5 values in [-1, 1] scaled to joint targets a * 60 deg (clipped to [-1, 1] first).
+Episode: the task draws the fish's start heading and the escape direction (`draw_episode`, as dm_control's
+`Task.initialize_episode`) unless the caller fixes them.
 """
 
 from __future__ import annotations
@@ -32,8 +27,48 @@ import numpy as np
 from fidelity.base import FishState
 from fidelity.body import all_finite, wrap_angle
 
-OBS_SIZE = 17
+
+@dataclass(frozen=True)
+class ObservationField:
+    """One field of the observation: `size` values within [low, high] (unit; "" for none)."""
+
+    name: str
+    size: int
+    low: float
+    high: float
+    unit: str
+    meaning: str
+
+
+OBSERVATION = (
+    ObservationField("p", 2, -1.0, 1.0, "", "unit escape direction in the head frame (x forward, y left)"),
+    ObservationField("omega", 1, -math.inf, math.inf, "rad/s", "yaw rate of the head link"),
+    ObservationField("v", 2, -math.inf, math.inf, "m/s", "centre-of-mass velocity in the head frame"),
+    ObservationField("J", 5, -math.pi, math.pi, "rad", "joint angles, head to tail"),
+    ObservationField("Jdot", 5, -math.inf, math.inf, "rad/s", "joint velocities, head to tail"),
+    ObservationField("tau", 1, 0.0, 1.0, "", "stage-time progress: t / T_max in Stage I, (t - t_switch) / "
+                     "(T_max - t_switch) in Stage II, which reaches 1 at the episode's end"),
+    ObservationField("sigma", 1, 0.0, 1.0, "", "stage flag: 0 in Stage I, 1 in Stage II"),
+)
+OBS_SIZE = sum(f.size for f in OBSERVATION)
 ACTION_SIZE = 5
+
+
+def _slices() -> dict[str, slice]:
+    out, start = {}, 0
+    for f in OBSERVATION:
+        out[f.name], start = slice(start, start + f.size), start + f.size
+    return out
+
+
+OBS_SLICE = _slices()  # field name -> its slice of the observation
+
+
+def observation_bounds() -> tuple[np.ndarray, np.ndarray]:
+    """(low, high) float32 arrays of the observation, from `OBSERVATION`."""
+    low = np.concatenate([np.full(f.size, f.low) for f in OBSERVATION]).astype(np.float32)
+    high = np.concatenate([np.full(f.size, f.high) for f in OBSERVATION]).astype(np.float32)
+    return low, high
 
 
 @dataclass(frozen=True)
@@ -114,14 +149,23 @@ class FastStartTask:
         return (self.steps - self.switch_step) / max(t_max - self.switch_step, 1)
 
     def observe(self, state: FishState) -> np.ndarray:
-        """The 17-value observation of Eq. 5 (layout in the module docstring)."""
-        obs = np.empty(OBS_SIZE, dtype=np.float32)
+        """The observation of Eq. 5 (`OBSERVATION`'s fields)."""
         phi = self.heading_error(state)
-        obs[0:2] = math.cos(phi), math.sin(phi)  # p in the head frame lies at angle phi from its x axis
-        obs[2] = state.yaw_rate
-        obs[3:5] = state.body_frame(state.com_vel)
-        obs[5:10] = state.joint_pos
-        obs[10:15] = state.joint_vel
-        obs[15] = self.stage_progress()
-        obs[16] = 0.0 if self.stage == 1 else 1.0
+        values = {"p": (math.cos(phi), math.sin(phi)),  # p in the head frame lies at angle phi from its x
+                  "omega": state.yaw_rate, "v": state.body_frame(state.com_vel), "J": state.joint_pos,
+                  "Jdot": state.joint_vel, "tau": self.stage_progress(), "sigma": float(self.stage == 2)}
+        obs = np.empty(OBS_SIZE, dtype=np.float32)
+        for name, value in values.items():
+            obs[OBS_SLICE[name]] = value
         return obs
+
+    @staticmethod
+    def draw_episode(rng: np.random.Generator, heading: float | None = None,
+                     escape_direction: float | None = None) -> tuple[float, float]:
+        """The episode's start heading and escape direction (rad, world): those given, the rest drawn,
+        the heading uniform in [-pi, pi] and the escape direction uniform in [-pi, pi] relative to it."""
+        if heading is None:
+            heading = rng.uniform(-math.pi, math.pi)
+        if escape_direction is None:
+            escape_direction = heading + rng.uniform(-math.pi, math.pi)
+        return float(heading), float(escape_direction)

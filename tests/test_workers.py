@@ -157,3 +157,20 @@ def test_several_lbm_envs_step_in_worker_processes_that_share_the_cores():
     cores = len(os.sched_getaffinity(0))
     assert hosting("lbm", 2, flags) == Hosting(None, max(1, cores // 2), TIMEOUT_S)
     assert default_threads(cores * 4) == 1
+
+
+@pytest.mark.slow  # two Taichi runtimes compiling the LBM env from a cold cache: minutes
+def test_an_lbm_fine_tune_on_two_ray_workers_runs_and_resumes(tmp_path, local_ray):
+    """On the default D2Q9 grid (0.02 m): on tests/test_finetune.py's 0.04 m grid the run's random-action
+    timing episode (training.pretrain.estimate_wall_time) drove the second env to divergence."""
+    small = tmp_path / "small.yaml"
+    small.write_text(yaml.safe_dump({"n_envs": 1, "net_arch": [32, 32], "eval_every": 40,
+                                     "eval_directions": 2, "checkpoint_every": 20, "torch_threads": 1,
+                                     "sac": {"buffer_size": 1000, "learning_starts": 20, "batch_size": 16}}))
+    assert pretrain(["--total-steps", "40", "--config", str(small), "--out", str(tmp_path / "pre")]) == 0
+    on_ray, out = ["--workers", "2", "--ray-address", "local"], tmp_path / "ft"
+    assert finetune(["--init", str(tmp_path / "pre"), "--sim", "lbm", "--lattice", "D2Q9", "--config",
+                     str(small), "--total-steps", "40", *on_ray, "--out", str(out)]) == 0
+    assert finetune(["--resume", str(out), "--total-steps", "60", *on_ray]) == 0
+    assert SAC.load(out / "model.zip").num_timesteps == 60
+    assert [int(row["timesteps"]) for row in read_csv(out / "eval.csv")] == [0, 40, 60]

@@ -17,9 +17,9 @@ workers: direction k on worker k mod N, in a second env that each worker builds 
 with the run's fidelity options less domain randomization, seeded as a single process's evaluation env,
 so the numbers equal that env's.
 
-A worker that dies, or does not answer within `timeout_s`, stops the run with WorkerError: the last
-checkpoint is intact and `--resume RUN_DIR` continues it, with the same N (the replay buffer holds N
-transitions per row).
+A worker that dies, whose env raises (an LBM divergence: the error's message is kept), or that does not
+answer within `timeout_s` stops the run with WorkerError: the last checkpoint is intact and `--resume
+RUN_DIR` continues it, with the same N (the replay buffer holds N transitions per row).
 """
 
 from __future__ import annotations
@@ -399,3 +399,6 @@ class RayWorkers(VecEnv):
                               ) from err
         except ray.exceptions.RayActorError as err:
             raise WorkerError(f"a Ray worker died during the {what}: {err}") from err
+        except ray.exceptions.RayTaskError as err:  # an error in the env, e.g. the LBM's divergence
+            raise WorkerError(f"a Ray worker failed during the {what}: "
+                              f"{type(err.cause).__name__}: {err.cause}") from err

@@ -81,8 +81,7 @@ def test_local_workers_step_in_lockstep_evaluate_as_one_process_and_stop_on_a_de
         os.kill(workers.processes[0].pid, signal.SIGSTOP)
         with pytest.raises(WorkerError, match=r"worker 0 .* no answer to the step within 2 s"):
             workers.step(actions)
-        os.kill(workers.processes[0].pid, signal.SIGCONT)
-        os.kill(workers.processes[1].pid, signal.SIGKILL)
+        os.kill(workers.processes[1].pid, signal.SIGKILL)  # worker 0 stays stopped: close() must end it
         workers.processes[1].join()
         with pytest.raises(WorkerError, match=r"worker 1 .* died during the step \(exit code -9"):
             workers.step(actions)

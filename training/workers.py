@@ -210,7 +210,7 @@ class LocalWorkers(SubprocVecEnv):
     `timeout_s` seconds, instead of waiting for ever."""
 
     def __init__(self, env_fns: list[EnvFactory], timeout_s: float):
-        self.timeout_s = float(timeout_s)
+        self.timeout_s, self._failed = float(timeout_s), False
         try:
             super().__init__(env_fns, start_method="spawn")
         except (EOFError, ConnectionError) as err:
@@ -245,10 +245,15 @@ class LocalWorkers(SubprocVecEnv):
     def close(self) -> None:
         if self.closed:
             return
-        if any(not p.is_alive() for p in self.processes):  # a dead worker: no orderly goodbye
+        if self._failed or any(not p.is_alive() for p in self.processes):  # no orderly goodbye
             for p in self.processes:
                 p.terminate()
-                p.join()
+                p.join(timeout=5.0)
+                if p.is_alive():  # a stopped or hung process ignores SIGTERM
+                    p.kill()
+                    p.join()
+            for remote in self.remotes:
+                remote.close()
             self.closed = True
             return
         super().close()
@@ -270,7 +275,7 @@ class LocalWorkers(SubprocVecEnv):
     def _fail(self, i: int, what: str):
         process = self.processes[i]
         process.join(timeout=1.0)
-        self.waiting = False
+        self.waiting, self._failed = False, True
         if process.exitcode is None:
             raise WorkerError(f"worker {i} (pid {process.pid}) gave no answer to the {what} within "
                               f"{self.timeout_s:g} s (--worker-timeout)")

@@ -12,7 +12,7 @@ import pytest
 import ray
 import yaml
 from stable_baselines3 import SAC
-from stable_baselines3.common.vec_env import DummyVecEnv
+from stable_baselines3.common.env_util import make_vec_env
 
 from training.pretrain import main as pretrain
 from training.runs import evaluate_policy_on_directions, read_csv
@@ -22,7 +22,6 @@ from training.workers import (
     WorkerError,
     default_threads,
     evaluate_on_workers,
-    factories,
     hosting,
     make_workers,
 )
@@ -40,9 +39,8 @@ def local_ray():
 
 
 def in_process(n: int):
-    venv = DummyVecEnv(factories(MUJOCO, n, SEED, threads=1))
-    venv.seed(SEED)
-    return venv
+    """The envs as a run without workers steps them (training.pretrain.make_envs)."""
+    return make_vec_env("FishFastStart-v0", n_envs=n, seed=SEED, env_kwargs=MUJOCO)
 
 
 def lockstep(a, b, steps: int = 60) -> None:

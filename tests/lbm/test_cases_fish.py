@@ -44,7 +44,11 @@ def _history(path):
 
 @pytest.fixture(scope="module")
 def towed(tmp_path_factory):
-    return _run(fish.towed, tmp_path_factory)
+    """The quick tow's 2-D runs (its 3-D one, 116 s from a cold cache, is the slow test below)."""
+    out = tmp_path_factory.mktemp("towed")
+    rows = fish.towed(quick=True, out=out, dx_3d="")
+    assert rows and all(np.isfinite(r["measured"]) for r in rows), rows
+    return rows, out
 
 
 @pytest.fixture(scope="module")
@@ -82,8 +86,17 @@ def test_coast_ratio_is_the_friction_line_ode():
 def test_towed_drag_is_positive_and_recorded(towed):
     rows, out = towed
     drags = _select(rows, "drag (N)")
-    assert len(drags) == 3 and all(r["measured"] > 0 for r in drags), drags
-    names, data = _history(out / "fish_towed_D3Q19_dx0.02.csv")
+    assert len(drags) == 2 and all(r["measured"] > 0 for r in drags), drags
+    names, data = _history(out / "fish_towed_D2Q9_dx0.02.csv")
+    assert names == ["t_s", "drag_N"] and len(data) == 250 and np.all(np.isfinite(data))
+
+
+@pytest.mark.slow
+def test_towed_drag_in_3d_is_positive_and_recorded(tmp_path):
+    rows = fish.towed(quick=True, out=tmp_path, dx_2d="")
+    (drag,) = _select(rows, "drag (N)")
+    assert drag["measured"] > 0 and "D3Q19" in drag["quantity"], drag
+    names, data = _history(tmp_path / "fish_towed_D3Q19_dx0.02.csv")
     assert names == ["t_s", "drag_N"] and len(data) == 250 and np.all(np.isfinite(data))
 
 
@@ -92,8 +105,9 @@ def test_towed_drag_falls_with_refinement_2d(towed):
     _assert_passed(rows, "drag dx=0.02 -> 0.01 (D2Q9)")
 
 
-@pytest.mark.xfail(strict=True, reason="under-resolved: at writing, quick drag 0.53 N (D3Q19 dx=0.02), "
-                   "0.50 N and 0.36 N (D2Q9 dx=0.02, 0.01, per-link heights) vs 0.025 N on the friction line")
+@pytest.mark.xfail(strict=True, reason="under-resolved: at writing, quick drag 0.50 N and 0.36 N (D2Q9 "
+                   "dx=0.02, 0.01, per-link heights; D3Q19 dx=0.02, the slow test's, 0.53 N) vs 0.025 N on "
+                   "the friction line")
 def test_towed_drag_within_factor_3_of_friction_line(towed):
     rows, _ = towed
     _assert_passed(rows, "C_D(wetted)")

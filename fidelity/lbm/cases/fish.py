@@ -68,9 +68,12 @@ _SHARED: dict = {}  # coupled fish instances by configuration (see `_physics`)
 
 
 def _resolutions(value, default: tuple[float, ...]) -> tuple[float, ...]:
-    """dx values (m) from a float, a sequence, or a comma-separated string ("0.02,0.01")."""
+    """dx values (m) from a float, a sequence, or a comma-separated string ("0.02,0.01"); an empty string:
+    none (`--set dx_3d=` leaves that lattice out)."""
     if value is None:
         return default
+    if isinstance(value, str) and not value.strip():
+        return ()
     items = value.split(",") if isinstance(value, str) else np.atleast_1d(value)
     out = tuple(float(v) for v in items)
     if not out or min(out) <= 0:

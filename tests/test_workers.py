@@ -15,11 +15,13 @@ from stable_baselines3 import SAC
 from stable_baselines3.common.env_util import make_vec_env
 
 from training.pretrain import main as pretrain
-from training.runs import evaluate_policy_on_directions, read_csv
+from training.runs import EVAL_SEED_OFFSET, evaluate_policy_on_directions, read_csv
 from training.workers import (
+    NO_WORKER_FLAGS,
     TIMEOUT_S,
     Hosting,
     WorkerError,
+    add_worker_args,
     default_threads,
     evaluate_on_workers,
     hosting,
@@ -70,7 +72,7 @@ def test_local_workers_step_in_lockstep_evaluate_as_one_process_and_stop_on_a_de
         lockstep(reference, workers)
         model = SAC("MlpPolicy", reference, policy_kwargs={"net_arch": [16, 16]}, seed=0)
         single = gymnasium.make("FishFastStart-v0", **MUJOCO)
-        single.reset(seed=SEED + 10_000)  # as the run's evaluation env (training.pretrain.make_envs)
+        single.reset(seed=SEED + EVAL_SEED_OFFSET)  # as the run's evaluation env (pretrain.make_envs)
         spread = evaluate_on_workers(workers, model.policy, 3)  # directions 0, 2 on worker 0; 1 on 1
         assert spread == evaluate_policy_on_directions(model, single, 3)
 
@@ -148,7 +150,10 @@ def test_worker_flags_that_do_not_fit_are_refused(argv, message, capsys):
 
 
 def test_several_lbm_envs_step_in_worker_processes_that_share_the_cores():
-    flags = argparse.Namespace(workers=None, ray_address=None, worker_threads=None, worker_timeout=TIMEOUT_S)
+    parser = argparse.ArgumentParser()
+    add_worker_args(parser)
+    flags = parser.parse_args([])
+    assert flags == NO_WORKER_FLAGS  # what a run from before the worker flags is resumed with
     assert hosting("mujoco", 8, flags) is None  # MuJoCo steps in this process
     assert hosting("lbm", 1, flags) is None
     cores = len(os.sched_getaffinity(0))

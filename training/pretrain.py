@@ -26,6 +26,7 @@ import yaml
 
 from fidelity.cli import add_fidelity_args, fidelity_options
 from training.runs import (
+    EVAL_SEED_OFFSET,
     CheckpointCallback,
     EpisodeLogCallback,
     EvalCallback,
@@ -39,11 +40,11 @@ from training.runs import (
 )
 from training.versions import versions
 from training.workers import (
+    NO_WORKER_FLAGS,
     Hosting,
     WorkerError,
     add_worker_args,
     check_worker_args,
-    default_threads,
     evaluate_on_workers,
     hosting,
     make_workers,
@@ -181,14 +182,15 @@ def make_envs(cfg: dict, seed: int) -> RunEnvs:
     import training  # noqa: F401  (registers the env)
 
     options, n_envs, n_directions = dict(cfg["env"]), int(cfg["n_envs"]), int(cfg["eval_directions"])
-    host = cfg.get("workers")
-    if host is None and options["sim"] == "lbm" and n_envs > 1:  # a run from before training.workers
-        host = Hosting(threads=default_threads(n_envs)).config()
+    if "workers" in cfg:
+        host = cfg["workers"] and Hosting.from_config(cfg["workers"])
+    else:  # a run from before training.workers: the flags' defaults
+        host = hosting(options["sim"], n_envs, NO_WORKER_FLAGS)
     if host is not None:
-        return RunEnvs(make_workers(options, n_envs, seed, Hosting.from_config(host)), n_directions)
+        return RunEnvs(make_workers(options, n_envs, seed, host), n_directions)
     venv = make_vec_env("FishFastStart-v0", n_envs=n_envs, seed=seed, env_kwargs=options)
     eval_env = gymnasium.make("FishFastStart-v0", **nominal(options))
-    eval_env.reset(seed=seed + 10_000)
+    eval_env.reset(seed=seed + EVAL_SEED_OFFSET)
     return RunEnvs(venv, n_directions, eval_env)
 
 

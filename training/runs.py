@@ -233,6 +233,9 @@ class EpisodeLogCallback(BaseCallback):
         return True
 
 
+EVAL_SEED_OFFSET = 10_000  # a run's evaluation env is seeded its seed + this (its training envs seed + i)
+
+
 def escape_directions(n_directions: int) -> list[float]:
     """The evaluation's escape directions (rad): the centres of n equal sectors of [-pi, pi)."""
     return [-math.pi + (k + 0.5) * 2 * math.pi / n_directions for k in range(n_directions)]

@@ -33,7 +33,14 @@ import numpy as np
 from stable_baselines3.common.monitor import Monitor
 from stable_baselines3.common.vec_env import SubprocVecEnv, VecEnv
 
-from training.runs import RunError, direction_episode, escape_directions, summarize_directions, write_config
+from training.runs import (
+    EVAL_SEED_OFFSET,
+    RunError,
+    direction_episode,
+    escape_directions,
+    summarize_directions,
+    write_config,
+)
 
 ENV_ID = "FishFastStart-v0"
 TIMEOUT_S = 1800.0  # a first LBM step compiles its kernels: minutes without the offline cache
@@ -96,6 +103,10 @@ def check_worker_args(parser: argparse.ArgumentParser, ns: argparse.Namespace) -
         parser.error("--worker-timeout must be positive")
     if ns.workers is None and (ns.ray_address is not None or ns.worker_threads is not None):
         parser.error("--ray-address and --worker-threads need --workers N")
+
+
+NO_WORKER_FLAGS = argparse.Namespace(workers=None, ray_address=None, worker_threads=None,
+                                     worker_timeout=TIMEOUT_S)  # what add_worker_args parses from nothing
 
 
 def hosting(sim: str, n_envs: int, ns: argparse.Namespace) -> Hosting | None:
@@ -171,16 +182,12 @@ class EnvFactory:
             runtime.set_default_threads(self.threads)
         import training  # noqa: F401  (registers the env in this process)
 
-        return WorkerEnv(self.options, self.seed + self.rank, eval_seed=self.seed + 10_000)
-
-
-def factories(options: dict, n_envs: int, seed: int, threads: int) -> list[EnvFactory]:
-    return [EnvFactory(dict(options), seed, rank, threads) for rank in range(n_envs)]
+        return WorkerEnv(self.options, self.seed + self.rank, eval_seed=self.seed + EVAL_SEED_OFFSET)
 
 
 def make_workers(options: dict, n_envs: int, seed: int, host: Hosting) -> VecEnv:
     """The run's N envs in workers (module doc), seeded seed + i at their first reset."""
-    fns = factories(options, n_envs, seed, host.threads)
+    fns = [EnvFactory(dict(options), seed, rank, host.threads) for rank in range(n_envs)]
     venv = LocalWorkers(fns, host.timeout_s) if host.ray_address is None else \
         RayWorkers(fns, host.ray_address, host.threads, host.timeout_s)
     venv.seed(seed)
@@ -328,9 +335,6 @@ class EnvActor:
         from stable_baselines3.common.env_util import is_wrapped
 
         return is_wrapped(self.env, wrapper_class)
-
-    def close(self) -> None:
-        self.env.close()
 
 
 class RayWorkers(VecEnv):

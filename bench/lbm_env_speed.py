@@ -2,6 +2,7 @@
 
     python bench/lbm_env_speed.py                    # cpu, fine and refined, 3-D, both body boundaries
     python bench/lbm_env_speed.py --preset refined --body sharp
+    python bench/lbm_env_speed.py --preset refined --body ib,coupling_intervals=1 --body sharp,wall=no_slip
     python bench/lbm_env_speed.py --preset cpu --lattice D2Q9
     python bench/lbm_env_speed.py --preset gpu       # on a CUDA machine (Taichi arch "auto")
     python bench/lbm_env_speed.py --json             # last line: {"cpu:ib": {"wall_per_physical_s": ..}, ..}
@@ -30,7 +31,8 @@ import gymnasium
 import numpy as np
 
 import training  # noqa: F401  (registers the env)
-from fidelity.lbm.physics import RESOLUTIONS
+from fidelity.cli import lbm_option
+from fidelity.lbm.physics import BODIES, RESOLUTIONS
 
 
 def episode(env, rng, seed: int) -> dict:
@@ -61,8 +63,18 @@ def cell_updates(physics) -> int:
     return sum(int(np.prod(lv.solver.shape)) * 2**k * physics.substeps for k, lv in enumerate(levels))
 
 
-def measure(preset: str, lattice: str, body: str = "ib", episodes: int = 3, seed: int = 0) -> dict:
-    env = gymnasium.make("FishFastStart-v0", sim="lbm", resolution=preset, lattice=lattice, body=body)
+def body_spec(text: str) -> tuple[str, dict]:
+    """`BODY[,KEY=VALUE...]` -> (body, LBMConfig overrides), e.g. "ib,coupling_intervals=1"."""
+    body, *pairs = text.split(",")
+    if body not in BODIES:
+        raise argparse.ArgumentTypeError(f"{text!r}: the body must be one of {BODIES}, then ,KEY=VALUE pairs")
+    return body, dict(lbm_option(pair) for pair in pairs)
+
+
+def measure(preset: str, lattice: str, body: str = "ib", episodes: int = 3, seed: int = 0,
+            **options) -> dict:
+    env = gymnasium.make("FishFastStart-v0", sim="lbm", resolution=preset, lattice=lattice, body=body,
+                         **options)
     physics = env.unwrapped.physics
     rng = np.random.default_rng(seed)
     env.reset(seed=seed)
@@ -79,7 +91,8 @@ def measure(preset: str, lattice: str, body: str = "ib", episodes: int = 3, seed
                near_body_dx_m=physics.near_units.dx,
                grids=[list(lv.solver.shape) for lv in physics.fluid.levels],
                cells=sum(int(np.prod(lv.solver.shape)) for lv in physics.fluid.levels),
-               cell_updates_per_physics_step=cell_updates(physics), body=body,
+               cell_updates_per_physics_step=cell_updates(physics), body=body, options=options,
+               wall=physics.config.body_wall, coupling_intervals=physics.config.coupling_intervals,
                markers=physics.ib.n if physics.ib is not None else 0,
                sharp_cells=dict(zip(("band", "solid", "refilled"), physics.sharp.counts, strict=True))
                if physics.sharp is not None else {}, lbm_substeps=physics.substeps)
@@ -93,30 +106,35 @@ def main(argv=None) -> int:
     parser.add_argument("--preset", action="append", choices=sorted(RESOLUTIONS),
                         help="preset to run (repeatable; default: cpu, fine and refined)")
     parser.add_argument("--lattice", default="D3Q19", choices=("D3Q19", "D2Q9"))
-    parser.add_argument("--body", action="append", choices=("ib", "sharp"),
-                        help="body boundary (repeatable; default: both, LBMConfig.body)")
+    parser.add_argument("--body", action="append", metavar="BODY[,KEY=VALUE...]",
+                        help="body boundary ib or sharp, optionally with LBMConfig overrides, e.g. "
+                             "ib,coupling_intervals=1 (repeatable; default: ib and sharp)")
     parser.add_argument("--episodes", type=int, default=3, help="timed 1 s episodes (median reported)")
     parser.add_argument("--json", action="store_true", help="print one JSON object on the last line")
     args = parser.parse_args(argv)
     if args.episodes < 1:
         parser.error("--episodes must be >= 1")
+    try:
+        specs = {spec: body_spec(spec) for spec in args.body or BODIES}
+    except argparse.ArgumentTypeError as err:
+        parser.error(f"--body {err}")
     results = {}
     for preset in args.preset or ["cpu", "fine", "refined"]:
-        for body in args.body or ["ib", "sharp"]:
-            report(preset, body, results.setdefault(f"{preset}:{body}",
-                                                    measure(preset, args.lattice, body, args.episodes)))
+        for spec, (body, options) in specs.items():
+            report(preset, spec, results.setdefault(f"{preset}:{spec}", measure(
+                preset, args.lattice, body, args.episodes, **options)))
     print(f"load average {os.getloadavg()[0]:.2f} (2-core machine: > 0.5 means other work shared the cores)")
     if args.json:
         print(json.dumps(results))
     return 0
 
 
-def report(preset: str, body: str, r: dict) -> None:
+def report(preset: str, label: str, r: dict) -> None:
     parts = ", ".join(f"{k} {v:.3f}" for k, v in r["breakdown_s_per_s"].items())
     levels = ", ".join(f"{k} {v:.3f}" for k, v in r["levels_s_per_s"].items())
-    skin = (f"{r['markers']} markers" if body == "ib" else
+    skin = (f"{r['markers']} markers" if r["body"] == "ib" else
             "sharp skin " + ", ".join(f"{k} {v}" for k, v in r["sharp_cells"].items()) + " cells")
-    print(f"{preset:8s} {body:5s} {r['lattice']} dx={r['dx_m']:g} m, near the body {r['near_body_dx_m']:g} "
+    print(f"{preset:8s} {label} {r['lattice']} dx={r['dx_m']:g} m, near the body {r['near_body_dx_m']:g} "
           "m, "
           f"grids {r['grids']} ({r['cells']:,} cells, {r['cell_updates_per_physics_step']:,} cell "
           f"updates per 4 ms, {skin}, {r['lbm_substeps']} window steps per 4 ms): "

@@ -5,7 +5,8 @@
     lbm:    --resolution PRESET, --lattice D3Q19|D2Q9, --lbm KEY=VALUE (any `LBMConfig` field, repeatable)
 
 `fidelity_options(args)` turns them into the keyword arguments of `make_physics` (and of the env), only
-those given; the fidelity itself checks them when it is built.
+those given; the fidelity itself checks them when it is built. A run's config.yaml records them with the
+LBM's body options pinned (`pin_body`), and `run_env` reads them back.
 """
 
 from __future__ import annotations
@@ -50,3 +51,23 @@ def fidelity_options(args: argparse.Namespace) -> dict:
     options = {name: getattr(args, name) for name in names if getattr(args, name, None) is not None}
     options.update(dict(getattr(args, "lbm", None) or []))
     return options
+
+
+def pin_body(env: dict, physics) -> dict:
+    """`env` (a run's `sim` and fidelity options) with the body options of the LBM `physics` built from it
+    (the keys of `fidelity.lbm.physics.BODY_BEFORE_SHARP`), so that a later default cannot change what the
+    run means."""
+    if env.get("sim") != "lbm":
+        return dict(env)
+    cfg = physics.config
+    return {**env, "body": cfg.body, "wall": cfg.body_wall, "coupling_intervals": cfg.coupling_intervals}
+
+
+def run_env(env: dict) -> dict:
+    """A run's recorded `env` as the options that rebuild its fidelity: an LBM run recorded before the body
+    options were pinned gets the values it ran with."""
+    if env.get("sim") != "lbm":
+        return dict(env)
+    from fidelity.lbm.physics import BODY_BEFORE_SHARP
+
+    return {**BODY_BEFORE_SHARP, **env}

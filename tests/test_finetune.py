@@ -46,7 +46,8 @@ def test_finetune_on_a_tiny_lbm_grid_then_resume(tmp_path, pretrained, capsys):
     printed = capsys.readouterr().out
     assert "carried 150 pretraining transitions over" in printed and "timing: one control step" in printed
     cfg = yaml.safe_load((out / "config.yaml").read_text())
-    assert cfg["env"] == {"sim": "lbm", "lattice": "D2Q9", "dx": 0.04, "window": [0.8, 0.8], "sponge": 0.08}
+    assert cfg["env"] == {"sim": "lbm", "lattice": "D2Q9", "dx": 0.04, "window": [0.8, 0.8], "sponge": 0.08,
+                          "body": "sharp", "wall": "slip", "coupling_intervals": 0}  # the body pinned
     provenance = cfg["finetune"]
     assert provenance["init"] == str(pretrained / "model.zip") and provenance["init_steps"] == 300
     assert provenance["init_env"] == {"sim": "mujoco"} and provenance["buffer"] == 0.5
@@ -116,3 +117,14 @@ def test_carried_transitions_keep_their_order_in_another_env_layout():
     half = replay.subsample(data, 0.5, np.random.default_rng(0))
     kept = half["rewards"].tolist()
     assert len(kept) == 12 and kept == sorted(kept) and len(set(kept)) == 12
+
+
+def test_runs_recorded_before_the_sharp_default_keep_their_body():
+    """An LBM run's config.yaml from before the body options were pinned ran with the immersed boundary,
+    coupled once per physics step: that is what resuming or evaluating it rebuilds."""
+    from fidelity.cli import run_env
+
+    assert run_env({"sim": "lbm", "resolution": "refined"}) == {
+        "sim": "lbm", "resolution": "refined", "body": "ib", "wall": "no_slip", "coupling_intervals": 1}
+    pinned = {"sim": "lbm", "body": "sharp", "wall": "slip", "coupling_intervals": 0}
+    assert run_env(pinned) == pinned and run_env({"sim": "mujoco"}) == {"sim": "mujoco"}

@@ -24,7 +24,7 @@ from pathlib import Path
 
 import yaml
 
-from fidelity.cli import add_fidelity_args, fidelity_options
+from fidelity.cli import add_fidelity_args, fidelity_options, pin_body, run_env
 from training.runs import (
     EVAL_SEED_OFFSET,
     CheckpointCallback,
@@ -181,7 +181,7 @@ def make_envs(cfg: dict, seed: int) -> RunEnvs:
 
     import training  # noqa: F401  (registers the env)
 
-    options, n_envs, n_directions = dict(cfg["env"]), int(cfg["n_envs"]), int(cfg["eval_directions"])
+    options, n_envs, n_directions = run_env(cfg["env"]), int(cfg["n_envs"]), int(cfg["eval_directions"])
     if "workers" in cfg:
         host = cfg["workers"] and Hosting.from_config(cfg["workers"])
     else:  # a run from before training.workers: the flags' defaults
@@ -194,15 +194,18 @@ def make_envs(cfg: dict, seed: int) -> RunEnvs:
     return RunEnvs(venv, n_directions, eval_env)
 
 
-def check_fidelity(env_options: dict) -> None:
-    """Build the fidelity once: an unavailable or misconfigured one fails before any file is written."""
+def check_fidelity(env_options: dict) -> dict:
+    """Build the fidelity once: an unavailable or misconfigured one fails before any file is written.
+    Returns `env_options` as the run records them (`fidelity.cli.pin_body`)."""
     from fidelity import make_physics
 
     options = dict(env_options)
     try:
-        make_physics(options.pop("sim"), **options).close()
+        physics = make_physics(options.pop("sim"), **options)
     except (TypeError, ValueError) as err:
         raise RunError(f"cannot build the {env_options['sim']} fidelity: {err}") from err
+    physics.close()
+    return pin_body(env_options, physics)
 
 
 def default_out(cfg: dict) -> Path:
@@ -313,7 +316,7 @@ def main(argv: list[str] | None = None) -> int:
             final = train(run_dir, config, resume=True)
         else:
             cfg = resolve_config(args)
-            check_fidelity(cfg["env"])
+            cfg["env"] = check_fidelity(cfg["env"])
             run_dir = args.out or default_out(cfg)
             start_run(run_dir, cfg)
             final = train(run_dir, cfg, resume=False)

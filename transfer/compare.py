@@ -32,7 +32,7 @@ from pathlib import Path
 import numpy as np
 
 from fidelity.body import BODY_LENGTH
-from fidelity.cli import lbm_option
+from fidelity.cli import lbm_option, run_env
 from models.controller import Controller, ControllerError, load_sac
 from models.load import load_controller
 from training.runs import RunError, read_config, read_csv
@@ -85,7 +85,8 @@ class Run:
     @property
     def options(self) -> dict:
         """The fidelity options it was trained with, those that the evaluation uses."""
-        return {k: v for k, v in self.config["env"].items() if k != "sim" and k not in TRAINING_ONLY_OPTIONS}
+        env = run_env(self.config["env"])
+        return {k: v for k, v in env.items() if k != "sim" and k not in TRAINING_ONLY_OPTIONS}
 
 
 @dataclass(frozen=True)

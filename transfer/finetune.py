@@ -271,7 +271,7 @@ def main(argv: list[str] | None = None) -> int:
             cfg = resolve_config(args, init, init_data)
             check_init(init, init_data, cfg)
             carried = carried_transitions(init, args.buffer, args.seed)
-            check_fidelity(cfg["env"])
+            cfg["env"] = check_fidelity(cfg["env"])
             run_dir = args.out or default_out(cfg)
             start_run(run_dir, cfg)
             final = train(run_dir, cfg, resume=False, new_model=model_factory(init, carried),

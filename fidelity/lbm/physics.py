@@ -28,10 +28,13 @@ one-step lag. A lagged fluid inertia m_f against a body of mass m + M_a is stabl
 the response to forces by about M_a / (m + m_f) physics steps). State readouts (centre of mass, its
 velocity) use the physical masses only.
 
-Body boundary (`body`): the immersed boundary above ("ib", default), or "sharp": the link-wise skin of
-sharp.py on the fish's pieces (fish_shape.py), posed at the middle of each finest step by each link's
+Body boundary (`body`): "sharp" (the default): the link-wise skin of sharp.py on the fish's pieces
+(fish_shape.py), free-slip by default (`wall`), posed at the middle of each finest step by each link's
 rigid motion; its momentum exchange replaces steps 2-4's markers and forces, the fluid inside the skin is
 not fluid (no internal-fluid term), and the carried added mass drops the diffuse interface's extra cell.
+Or "ib": the immersed boundary of steps 2-4 (the default before 2026-12-24, `BODY_BEFORE_SHARP`). The
+default couples every finest LBM step (`coupling_intervals=0`); why, and what converges how far, in
+docs/validation.md ("Sharp body") and docs/lbm.md.
 
 Lattice: D3Q19 in the 3-D window, or D2Q9 for the fish's horizontal section (`lattice="D2Q9"`), where
 forces per unit depth are multiplied by each link's mean body height (the fin's mean span on the fin;
@@ -67,6 +70,9 @@ from fidelity.lbm.window import Window
 LATTICES = ("D3Q19", "D2Q9")
 BODIES = ("ib", "sharp")
 WALLS = ("no_slip", "slip")
+# The body options as they were before the sharp body became the default (2026-12-24): the rows of the fish
+# validation cases that name no body, and LBM runs whose config.yaml names none of these keys, used them.
+BODY_BEFORE_SHARP = {"body": "ib", "wall": "no_slip", "coupling_intervals": 1}
 DEFAULT_VMAX = {"vorticity": 30.0, "speed": 0.5}  # colour scales of rendered fields: 1/s, m/s
 
 
@@ -90,23 +96,24 @@ class LBMConfig:
     follow_threshold: int = 1  # cells of drift before the window moves
     max_surface_speed: float = 2.0  # m/s, fastest skin speed expected (bang-bang C-start in MuJoCo: 1.9)
     max_lattice_speed: float | None = None  # cells/step allowed at max_surface_speed; None: `lattice_speed`
-    body: str = "ib"  # the body boundary: "ib" (diffuse immersed boundary) or "sharp" (link-wise, sharp.py)
-    wall: str = "no_slip"  # the sharp body's wall: "no_slip" or "slip" (free slip along the skin, sharp.py)
+    body: str = "sharp"  # the body boundary: "sharp" (link-wise, sharp.py) or "ib" (the immersed boundary)
+    wall: str | None = None  # the sharp body's wall: "slip" (free slip along the skin, sharp.py; None: the
+    # default) or "no_slip"; the immersed boundary is no-slip (`body_wall`)
     ib_iterations: int = 3  # multi-direct forcing passes
     kernel: str = "roma3"  # IB delta kernel
     retraction: float = 0.0  # near-body cells: the fish's markers lie this far inside its skin (fish_surface)
     added_mass: float = 2.0  # factor on the added mass rho pi (h + dx)^2 per length carried by each link
     mujoco_substeps: int = 4  # MuJoCo RK4 steps per coupling interval, the fluid wrench held
-    coupling_intervals: int = 1  # coupling intervals per physics step: the body moves after each (0: every
-    # finest LBM step, docs/validation.md "Sharp body, session 19")
+    coupling_intervals: int = 0  # coupling intervals per physics step: the body moves after each (0: every
+    # finest LBM step, docs/validation.md "Sharp body, session 19"; 1: the coupling of the first versions)
     check_every: int = 25  # LBM steps between divergence checks
     arch: str = "cpu"  # Taichi backend: "cpu", "auto", "cuda", ...
 
     def __post_init__(self):
         if self.body not in BODIES:
             raise ValueError(f"unknown body boundary {self.body!r}; choose one of {BODIES}")
-        if self.wall not in WALLS:
-            raise ValueError(f"unknown wall {self.wall!r}; choose one of {WALLS}")
+        if self.wall is not None and self.wall not in WALLS:
+            raise ValueError(f"unknown wall {self.wall!r}; choose one of {WALLS} (None: the body's own)")
         if self.wall == "slip" and self.body != "sharp":
             raise ValueError("wall='slip' needs the sharp body boundary: set body='sharp'")
         if self.lattice not in LATTICES:
@@ -125,6 +132,13 @@ class LBMConfig:
         if self.levels < 1 or self.patch_margin < 4:
             raise ValueError(f"levels must be >= 1 and patch_margin >= 4 cells (the immersed boundary's "
                              f"support and the interface), got {self.levels} and {self.patch_margin}")
+
+    @property
+    def body_wall(self) -> str:
+        """The body's wall: `wall`, by default "slip" for the sharp body (water's Stokes layer is far thinner
+        than a cell, and a no-slip sharp wall drags along a layer of fluid about a cell thick: docs/
+        validation.md "Sharp body, session 17"); the immersed boundary is no-slip."""
+        return self.wall or ("slip" if self.body == "sharp" else "no_slip")
 
     @property
     def near_body_dx(self) -> float:
@@ -262,6 +276,10 @@ class LBMFishPhysics(FishBody):
 
     def _build(self) -> None:
         cfg, dx, near = self.config, self.config.dx, self.near_units
+        # the fish's own masses, not the added ones: the centre of mass that centres the window and sizes
+        # the refined boxes (before 2026-12-24 they were set after the boxes, which then held the reach from
+        # the centre of the added masses too)
+        self.link_mass, self.link_com = self._physical
         cells = [int(round(v / dx)) for v in cfg.window]
         cells[0] = 8 * math.ceil(cells[0] / 8)  # whole lanes of 8 cells along x: the fast kernel layout
         if self.dim == 3:
@@ -285,13 +303,12 @@ class LBMFishPhysics(FishBody):
         self._margin = sponge + 2.0  # cells a marker must keep from the x/y faces (+ kernel support)
         self._weight_scale = 1.0 / near.dx ** (self.dim - 1)  # m^(dim-1) -> cells^(dim-1), x 1 cell thick
         self._force_scale = near.rho * near.dx ** (self.dim + 1) / near.dt**2  # lattice -> N (2-D: N per m)
-        self.link_mass, self.link_com = self._physical  # the fish's own masses, not the added ones
         self.timing = dict.fromkeys(("lbm", "ib", "mujoco", "python"), 0.0)
         if cfg.body == "sharp":
             self.ib = None
             self.fish_shape = FishShape(profile_from_model(self.model), near.dx, self.dim)
             self.sharp = SharpBoundary(self.fluid.finest, N_PARTS, profile=self.fish_shape.profile,
-                                       capacity=self.fish_shape.capacity(), slip=cfg.wall == "slip")
+                                       capacity=self.fish_shape.capacity(), slip=cfg.body_wall == "slip")
             self.fluid.finest.force_box = None
         else:
             markers = MarkerSet(self._near_cells(self.window.to_lattice(pose.positions)),

@@ -5,8 +5,10 @@
     python -m fidelity.lbm.validate --case cylinder --set re=100 --set duration=20
     python -m fidelity.lbm.validate --list
 
-Full runs merge their rows into docs/validation.json and rewrite the table in docs/validation.md
-(text outside the table markers is kept). Quick runs write only under --out (default runs/validation).
+Full runs merge their rows into docs/validation.json (a row replaces the one of the same case and
+quantity; the case's other rows, e.g. from runs with other --set values, are kept) and rewrite the table
+in docs/validation.md (text outside the table markers is kept). Quick runs write only under --out (default
+runs/validation).
 `--json` prints the rows as a JSON list on stdout. Exit code 1 when a row fails, 2 on bad input.
 """
 
@@ -55,12 +57,13 @@ def markdown_table(rows: list[dict]) -> str:
 
 
 def update_docs(rows: list[dict], docs: Path = DOCS) -> None:
-    """Merge rows (by case) into docs/validation.json and rewrite the table in docs/validation.md."""
+    """Merge rows into docs/validation.json (by case and quantity) and rewrite the table in
+    docs/validation.md."""
     docs.mkdir(parents=True, exist_ok=True)
     store_path = docs / "validation.json"
     store = json.loads(store_path.read_text()) if store_path.exists() else []
-    fresh_cases = {r["case"] for r in rows}
-    store = [r for r in store if r["case"] not in fresh_cases] + rows
+    fresh = {(r["case"], r["quantity"]) for r in rows}
+    store = [r for r in store if (r["case"], r["quantity"]) not in fresh] + rows
     store.sort(key=lambda r: r["case"])
     store_path.write_text(json.dumps(store, indent=1) + "\n")
     md_path = docs / "validation.md"

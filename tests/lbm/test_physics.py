@@ -179,12 +179,12 @@ REFINED = {"dx": 0.04, "window": (1.28, 1.28), "sponge": 0.08, "levels": 2}
 
 def test_refined_fluid_keeps_the_env_contract():
     """Two levels (near-body cells 0.02 m): the same spaces, a bit-identical rerun after reset on the CPU,
-    the immersed boundary on the finest level, a window move, and the rendered field at the finest cells."""
+    the body boundary on the finest level, a window move, and the rendered field at the finest cells."""
     env = gymnasium.make("FishFastStart-v0", sim="lbm", lattice="D2Q9", **REFINED)
     mj = gymnasium.make("FishFastStart-v0", sim="mujoco")
     assert env.observation_space == mj.observation_space and env.action_space == mj.action_space
     physics = env.unwrapped.physics
-    assert len(physics.fluid.levels) == 2 and physics.ib.solver is physics.fluid.finest
+    assert len(physics.fluid.levels) == 2 and physics.sharp.solver is physics.fluid.finest
     assert physics.near_units.dx == pytest.approx(0.02) and physics.config.near_body_dx == pytest.approx(0.02)
     runs = []
     for _ in range(2):

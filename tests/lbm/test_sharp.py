@@ -173,6 +173,8 @@ def test_slip_wall_needs_the_sharp_body():
     from fidelity.lbm.physics import make_config
 
     with pytest.raises(ValueError, match="wall='slip' needs the sharp body"):
-        make_config("cpu", wall="slip")
+        make_config("cpu", body="ib", wall="slip")
     with pytest.raises(ValueError, match="unknown wall 'rough'"):
-        make_config("cpu", body="sharp", wall="rough")
+        make_config("cpu", wall="rough")
+    assert make_config("cpu").body_wall == "slip" and make_config("cpu", body="ib").body_wall == "no_slip"
+    assert make_config("cpu", wall="no_slip").body_wall == "no_slip"

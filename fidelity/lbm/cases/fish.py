@@ -50,7 +50,7 @@ from fidelity.lbm import runtime
 from fidelity.lbm.cases import register, row
 from fidelity.lbm.cases.ib_flow import write_history
 from fidelity.lbm.fish_surface import FishSurface
-from fidelity.lbm.physics import LBMConfig, LBMFishPhysics
+from fidelity.lbm.physics import BODY_BEFORE_SHARP, LBMConfig, LBMFishPhysics
 from fidelity.mujoco_fluid import MujocoFishPhysics
 
 NU, RHO = LBMConfig.nu, LBMConfig.rho  # water: the coupled fish's defaults (m^2/s, kg/m^3)
@@ -85,7 +85,9 @@ def _physics(lattice: str, dx: float, **options):
     """The coupled fish of this configuration, built with control_dt = physics_dt (every step() is one
     physics step; `drive` holds targets for CONTROL_DT) on the Taichi backend in use (validate's --arch).
     One instance per configuration is kept for the process and reset by the caller: Taichi compiles the
-    solver's kernels per instance, seconds each."""
+    solver's kernels per instance, seconds each. The body is the immersed boundary coupled once per physics
+    step unless `options` name another (the rows of these cases in docs/validation.json are that body's)."""
+    options = {**BODY_BEFORE_SHARP, **options}
     key = (lattice, float(dx), tuple(sorted(options.items())))
     if key not in _SHARED:
         _SHARED[key] = LBMFishPhysics("cpu", lattice=lattice, dx=dx, control_dt=PHYSICS_DT,

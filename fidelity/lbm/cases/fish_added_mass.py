@@ -27,18 +27,18 @@ from fidelity.body import N_JOINTS
 from fidelity.fluid_config import lateral_added_mass
 from fidelity.lbm.cases import register, row
 from fidelity.lbm.cases.ib_flow import write_history
-from fidelity.lbm.physics import LBMFishPhysics
+from fidelity.lbm.physics import BODY_BEFORE_SHARP, LBMFishPhysics
 
 TOLERANCE = 0.15
 
 
 def accelerate(preset: str, accel: float, duration: float, **options) -> dict[str, np.ndarray]:
     """Time (s), imposed lateral velocity (m/s) and the fluid's lateral force (N), every physics step;
-    `options`: LBMConfig fields on top of the preset."""
+    `options`: LBMConfig fields on top of the preset and the body of the case's rows (BODY_BEFORE_SHARP)."""
     from fidelity.lbm import runtime
 
     fish = LBMFishPhysics(preset, control_dt=0.004, physics_dt=0.004, arch=runtime.requested_arch(),
-                          **options)
+                          **{**BODY_BEFORE_SHARP, **options})
     zero = np.zeros(N_JOINTS)
     n = int(round(duration / fish.physics_dt))
     t, v, force = np.empty(n), np.empty(n), np.empty(n)

@@ -2,7 +2,8 @@
 
     python -m transfer.render [--sim mujoco|lbm] [--resolution cpu] [--lattice D3Q19|D2Q9]
         [--controller baseline|PATH.zip] [--direction 60] [--out video.mp4] [--width 640] [--height 480]
-        [--camera top|angled|vorticity|speed|top:vorticity|...] [--steps N] [--seed 0] [--overwrite]
+        [--camera top|angled|vorticity|speed|top:vorticity|...] [--vmax V] [--steps N] [--seed 0]
+        [--overwrite]
 
 One frame after the reset and one per control step (51 frames for the 1 s episode, played at the control
 rate, 50 fps, so the video runs in real time). The initial heading gets the protocol's ±2° deviation
@@ -26,7 +27,7 @@ from models.controller import ControllerError
 from models.load import load_controller
 from transfer.cli import UsageError, check_out_file, fail, make_env
 from transfer.protocol import trial_specs
-from transfer.rollout import run_episode
+from transfer.rollout import Episode, run_episode
 
 
 def parse_args(argv: list[str] | None) -> argparse.Namespace:
@@ -45,6 +46,8 @@ def parse_args(argv: list[str] | None) -> argparse.Namespace:
                     help="MuJoCo camera (top, angled) or, with --sim lbm, the flow field of the window's "
                          "mid-plane with the fish outline (vorticity z, speed), or a camera's shaded fish "
                          "over that field (top:vorticity, ...; colour bar and 1 BL scale bar)")
+    ap.add_argument("--vmax", type=float, default=None,
+                    help="with an LBM field: its colour limit, 1/s or m/s (default 30 1/s, 0.5 m/s)")
     ap.add_argument("--steps", type=int, default=None,
                     help="stop after this many control steps (default: the whole episode)")
     ap.add_argument("--seed", type=int, default=0, help="seed of the ±2° heading deviation (default 0)")
@@ -53,8 +56,10 @@ def parse_args(argv: list[str] | None) -> argparse.Namespace:
 
 
 def render_episode(env, controller, direction: float, seed: int, width: int, height: int, camera: str,
-                   steps: int | None) -> list[np.ndarray]:
-    """Frames (height, width, 3) uint8 of one episode, with the CoM trail and the target arrow drawn in."""
+                   steps: int | None, vmax: float | None = None) -> tuple[list[np.ndarray], Episode]:
+    """Frames (height, width, 3) uint8 of one episode (after the reset and every control step), with the
+    CoM trail and the target arrow drawn in, and the episode; `vmax`: the LBM field's colour limit."""
+    scale = {} if vmax is None else {"vmax": vmax}
     spec = trial_specs(direction, 1, seed)[0]
     frames: list[np.ndarray] = []
 
@@ -64,10 +69,10 @@ def render_episode(env, controller, direction: float, seed: int, width: int, hei
         label = f"t = {states[-1].time:.2f} s  stage {stage}  goal {goal:.0f} deg"
         overlay = Overlay(trail=np.array([s.com_pos for s in states]), target_direction=spec.escape_direction,
                           target_origin=tuple(states[0].com_pos), label=label)
-        frames.append(env.unwrapped.physics.render(width, height, camera=camera, overlay=overlay))
+        frames.append(env.unwrapped.physics.render(width, height, camera=camera, overlay=overlay, **scale))
 
-    run_episode(env, controller, spec, max_steps=steps, on_step=grab)
-    return frames
+    episode = run_episode(env, controller, spec, max_steps=steps, on_step=grab)
+    return frames, episode
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -76,6 +81,8 @@ def main(argv: list[str] | None = None) -> int:
         if args.width < 16 or args.height < 16 or args.width % 2 or args.height % 2:
             raise UsageError(f"--width {args.width} --height {args.height}: need even sizes of at least "
                              "16 px (H.264 with yuv420p)")
+        if args.vmax is not None and not args.vmax > 0:
+            raise UsageError(f"--vmax {args.vmax:g}: give a positive colour limit")
         if args.steps is not None and args.steps < 1:
             raise UsageError(f"--steps {args.steps}: need at least 1 step")
         if not -180.0 <= args.direction <= 180.0:
@@ -89,8 +96,8 @@ def main(argv: list[str] | None = None) -> int:
         controller = load_controller(args.controller, env)
     except (UsageError, ControllerError) as exc:
         return fail(exc)
-    frames = render_episode(env, controller, args.direction, args.seed, args.width, args.height, args.camera,
-                            args.steps)
+    frames, _ = render_episode(env, controller, args.direction, args.seed, args.width, args.height,
+                               args.camera, args.steps, vmax=args.vmax)
     fps = env.metadata["render_fps"]
     env.close()
     args.out.parent.mkdir(parents=True, exist_ok=True)

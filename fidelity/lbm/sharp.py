@@ -50,13 +50,14 @@ that the step will stream (the stepper's `post_at` / `store_at` find them in eit
    CPU and GPU runs are deterministic. `take_impulse()` returns the sums (momentum given to each part,
    lattice units) since the last call.
 
-Two kernel launches per step (classification; the rest), each stage a loop of its own: a launch costs
-40-70 us here and every ndarray argument adds 15-20 us, so the body's state lives in fields of its own
-and the pieces are uploaded once (Taichi compiles the kernels once per body, about 6 s in 3-D). Cost:
-the classification walks the pieces' boxes (volume) and records per cell the pieces within BAND_WIDTH
-(`near`); the rest is proportional to the skin and tests only those pieces (phi is Lipschitz with a
-constant below 2 / sqrt(2), so no other piece reaches into a link) and the plates only from cells beside
-one.
+Four kernel launches per step (the pieces' upload, classification, the rest, and at the end of a coupling
+interval the sums' download), each stage a top-level loop of its own (Taichi runs a loop inside a run-time
+`if` serially): a launch costs 40-70 us here and every ndarray argument adds 15-20 us, so the body's state
+lives in fields of its own, the pieces are uploaded and the sums and counts downloaded in one array each
+(Taichi compiles the kernels once per body, about 6 s in 3-D). Cost: the classification walks the pieces'
+boxes (volume) and records per cell the pieces within BAND_WIDTH (`near`); the rest is proportional to the
+skin and tests only those pieces (phi is Lipschitz with a constant below 2 / sqrt(2), so no other piece
+reaches into a link) and the plates only from cells beside one.
 """
 
 import numpy as np
@@ -124,6 +125,7 @@ class SharpBoundary:
             self.slip_gen = ti.field(ti.i32, shape)  # the classification that wrote them
             self.slip_wall = ti.Vector.field(self.dim, ti.f32, cap)  # per band node, this step
         self._host = np.zeros((MAX_PIECES + self.n_parts + 1, sh.NPP), np.float32)  # one upload
+        self._taken = np.zeros(self.n_parts * 6 + 4, np.int64)  # one download: impulse sums, counts
         self.gen = 1
         self.counts = (0, 0, 0)
 
@@ -147,9 +149,10 @@ class SharpBoundary:
     def take_impulse(self) -> np.ndarray:
         """Momentum given to each part since the last call, (n_parts, 6): force x steps (3) and moment
         about its reference point (3; 2-D: only z), lattice units; the sums restart at zero."""
-        out = self.impulse.to_numpy().astype(np.float64) / FIXED
-        self.impulse.fill(0)
-        counts = self.count.to_numpy()
+        taken = self._taken
+        self._take(taken)  # one launch: the sums, zeroed behind, and the list counts
+        out = taken[: self.n_parts * 6].reshape(self.n_parts, 6).astype(np.float64) / FIXED
+        counts = taken[self.n_parts * 6:]
         if counts[3]:
             raise SharpBoundaryError(f"the body needs more than {self.capacity} band, solid or refilled "
                                      "cells of the sharp boundary; pass a larger `capacity`")
@@ -209,6 +212,14 @@ class SharpBoundary:
         for a in range(6):
             self.box[a] = ti.cast(host[MAX_PIECES + self.n_parts, a], ti.i32)
         self.n_pieces[None] = ti.cast(host[MAX_PIECES + self.n_parts, 6], ti.i32)
+
+    @ti.kernel
+    def _take(self, out: ti.types.ndarray()):
+        for k, j in ti.ndrange(self.n_parts, 6):
+            out[k * 6 + j] = self.impulse[k, j]
+            self.impulse[k, j] = 0
+        for a in range(4):
+            out[self.n_parts * 6 + a] = ti.cast(self.count[a], ti.i64)
 
     # ----------------------------------------------------------------------------------- helpers
     @ti.func
@@ -432,14 +443,16 @@ class SharpBoundary:
                 self._append(2, cell)
 
     @ti.kernel
-    def _boundary(self, f: ti.template(), p: ti.i32, ph: ti.template(), gen: ti.i32, book: ti.i32):
-        """Steps 2-5 (book = 0: only reset the solid nodes, nothing booked)."""
-        if book != 0:
+    def _boundary(self, f: ti.template(), p: ti.i32, ph: ti.template(), gen: ti.i32, book: ti.template()):
+        """Steps 2-5 (book = 0: only reset the solid nodes, nothing booked). `book` is a compile-time
+        branch: Taichi parallelizes only a kernel's top-level loops, and a loop inside a run-time `if` runs
+        serially (on a GPU, in one thread)."""
+        if ti.static(book):
             for r in range(self._listed(2)):
                 self._refill(f, p, ph, gen, r)
         for r in range(self._listed(1)):
             self._reset(f, p, ph, book, r)
-        if book != 0:
+        if ti.static(book):
             for r, i in ti.ndrange(self._listed(0), (1, self.lattice.q)):
                 self._link(gen, r, i)
             if ti.static(self.slip):

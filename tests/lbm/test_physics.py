@@ -34,10 +34,13 @@ def test_spaces_match_the_mujoco_env():
         assert np.array_equal(a.low, b.low) and np.array_equal(a.high, b.high)
 
 
-@pytest.mark.parametrize("lattice", ["D2Q9", pytest.param("D3Q19", marks=pytest.mark.slow)])  # 65 s cold
-def test_env_checkers_pass(lattice):
+@pytest.mark.parametrize("lattice, grid", [
+    ("D2Q9", TINY),
+    # 3-D at dx 0.02: at 0.04 the tank's 12 cells of depth leave the sharp skin's box no free cell
+    pytest.param("D3Q19", {**TINY, "dx": 0.02}, marks=pytest.mark.slow)])  # 65 s cold
+def test_env_checkers_pass(lattice, grid):
     env = gymnasium.make("FishFastStart-v0", sim="lbm", lattice=lattice, render_mode="rgb_array",
-                         render_size=(64, 48), **TINY)
+                         render_size=(64, 48), **grid)
     gym_check_env(env.unwrapped, skip_render_check=True)
     sb3_check_env(env.unwrapped, warn=False)
     env.close()

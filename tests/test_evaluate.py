@@ -146,3 +146,12 @@ def test_a_zip_that_is_not_a_model_is_refused(tmp_path, capsys):
     bogus.write_bytes(b"not a zip")
     assert main(["--controller", str(bogus), "--out", str(tmp_path / "out")]) == 2
     assert "cannot load" in capsys.readouterr().err
+
+
+def test_evaluate_in_the_lbm_records_the_body_as_built(tmp_path):
+    out = tmp_path / "eval"
+    tiny = ["--lattice", "D2Q9", "--lbm", "dx=0.04", "--lbm", "window=[0.8,0.8]", "--lbm", "sponge=0.08"]
+    assert main(["--sim", "lbm", *tiny, "--directions", "60", "--trials", "1", "--out", str(out)]) == 0
+    protocol = json.loads((out / "metrics.json").read_text())["protocol"]
+    assert protocol["fidelity"] == {"sim": "lbm", "lattice": "D2Q9", "dx": 0.04, "window": [0.8, 0.8],
+                                    "sponge": 0.08, "body": "sharp", "wall": "slip", "coupling_intervals": 0}

@@ -23,7 +23,7 @@ import sys
 from pathlib import Path
 
 from fidelity.body import BODY_LENGTH
-from fidelity.cli import add_fidelity_args, fidelity_options
+from fidelity.cli import add_fidelity_args, fidelity_options, pin_body
 from models.controller import ControllerError
 from models.load import load_controller
 from transfer.cli import UsageError, check_out_dir, fail, make_env
@@ -98,6 +98,7 @@ def main(argv: list[str] | None = None) -> int:
         print(f"{name}: {len(directions)} directions x {args.trials} trials done", flush=True)
     protocol = {
         "sim": args.sim, "fidelity_options": fidelity_options(args) or "env defaults",
+        "fidelity": pin_body({"sim": args.sim, **fidelity_options(args)}, env.unwrapped.physics),  # as built
         "directions_deg": directions,
         "trials": args.trials, "seed": args.seed, "heading_jitter_deg": HEADING_JITTER_DEG,
         "steady_window_s": STEADY_WINDOW_S, "body_length_m": BODY_LENGTH,

@@ -252,10 +252,8 @@ def wall_velocity(par: ti.template(), k, p):
     if ti.cast(par[k, P_KIND], ti.i32) == JOINT:
         omega = a * par[k, P_W] + (1.0 - a) * par[k, P_A + 4]
     dx, dy = p[0] - par[k, P_O], p[1] - par[k, P_O + 1]
-    v = [par[k, P_V] - omega * dy, par[k, P_V + 1] + omega * dx]
-    if ti.static(len(p) == 3):
-        v.append(par[k, P_V + 2])
-    return v
+    v = (par[k, P_V] - omega * dy, par[k, P_V + 1] + omega * dx, par[k, P_V + 2])
+    return [v[a] for a in ti.static(range(len(p)))]
 
 
 @ti.func

@@ -71,7 +71,7 @@ def body_spec(text: str) -> tuple[str, dict]:
     return body, dict(lbm_option(pair) for pair in pairs)
 
 
-def measure(preset: str, lattice: str, body: str = "ib", episodes: int = 3, seed: int = 0,
+def measure(preset: str, lattice: str, body: str, episodes: int = 3, seed: int = 0,
             **options) -> dict:
     env = gymnasium.make("FishFastStart-v0", sim="lbm", resolution=preset, lattice=lattice, body=body,
                          **options)

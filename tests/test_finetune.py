@@ -13,6 +13,7 @@ from stable_baselines3.common.buffers import ReplayBuffer
 from training.env import action_space, observation_space
 from training.pretrain import main as pretrain
 from transfer import replay
+from transfer.finetune import FinetuneSAC
 from transfer.finetune import main as finetune
 
 # a 2-D section on a coarse grid: the fine-tuning machinery, not the fluid, is under test here (the D3Q19
@@ -128,3 +129,53 @@ def test_runs_recorded_before_the_sharp_default_keep_their_body():
         "sim": "lbm", "resolution": "refined", "body": "ib", "wall": "no_slip", "coupling_intervals": 1}
     pinned = {"sim": "lbm", "body": "sharp", "wall": "slip", "coupling_intervals": 0}
     assert run_env(pinned) == pinned and run_env({"sim": "mujoco"}) == {"sim": "mujoco"}
+
+
+def anchored_run(tmp_path, pretrained, weight: float, name: str):
+    """80 MuJoCo steps from the pretrained run, updates from the first batch, the actor moving at once."""
+    small = write_yaml(tmp_path / "anchor.yaml", {"total_steps": 80, "n_envs": 1, "eval_every": 80,
+                                                  "eval_directions": 1, "checkpoint_every": 40,
+                                                  "sac": {"batch_size": 16, "learning_rate": 0.003}})
+    out = tmp_path / name
+    assert finetune(["--init", str(pretrained), "--sim", "mujoco", "--critic-warmup", "0",
+                     "--anchor-weight", str(weight), "--anchor-steps", "1000", "--learning-rate", "0.003",
+                     "--config", str(small), "--out", str(out)]) == 0
+    return out
+
+
+def action_shift(pretrained, run) -> float:
+    """Mean |a(s) - a0(s)| of the run's actor against the pretrained one at random observations."""
+    import torch
+
+    obs = torch.as_tensor(np.random.default_rng(0).uniform(-1, 1, (256, 17)), dtype=torch.float32)
+    with torch.no_grad():
+        a0 = SAC.load(pretrained / "model.zip").actor(obs, deterministic=True)
+        a = SAC.load(run / "model.zip").actor(obs, deterministic=True)
+    return float((a - a0).abs().mean())
+
+
+def test_the_anchor_holds_the_actor_near_the_pretrained_one_and_survives_a_resume(tmp_path, pretrained,
+                                                                                  capsys):
+    free = action_shift(pretrained, anchored_run(tmp_path, pretrained, 0.0, "free"))
+    anchored = anchored_run(tmp_path, pretrained, 1000.0, "anchored")
+    held = action_shift(pretrained, anchored)
+    # the same seed and updates, only the anchor differs (deterministic: 0.035 and 0.010 measured; the
+    # anchored actor moves by Adam's step size about the pretrained one)
+    assert free > 0.02 and held < 0.4 * free
+    provenance = yaml.safe_load((anchored / "config.yaml").read_text())["finetune"]
+    assert provenance["anchor_weight"] == 1000.0 and provenance["anchor_steps"] == 1000
+    model = FinetuneSAC.load(anchored / "model.zip")
+    assert model.anchor_model == str(pretrained / "model.zip") and model.actor_starts == 16
+    model.num_timesteps = 516  # halfway through the decay
+    assert model.current_anchor_weight() == pytest.approx(500.0)
+    model.num_timesteps = 2000
+    assert model.current_anchor_weight() == 0.0
+
+    assert finetune(["--resume", str(anchored), "--total-steps", "120"]) == 0  # the anchor rebuilt
+    moved = tmp_path / "moved.zip"
+    (pretrained / "model.zip").rename(moved)
+    try:
+        assert finetune(["--resume", str(anchored), "--total-steps", "160"]) == 2
+        assert "anchor policy" in capsys.readouterr().err
+    finally:
+        moved.rename(pretrained / "model.zip")

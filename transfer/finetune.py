@@ -22,6 +22,9 @@ Transfer options:
                                 policy from the first step (no uniform-random warm-up actions).
   --ent-coef keep|VALUE|auto:VALUE   the pretrained, auto-tuned temperature (default); a fixed one; or
                                 auto-tuning restarted from VALUE
+  --anchor-weight W             pull the actor's actions towards the pretrained actor's (a behaviour-cloning
+  --anchor-steps STEPS          term of weight W, falling linearly to 0 over STEPS env steps once the actor
+                                starts; FinetuneSAC): keeps the early updates from undoing the pretraining
 """
 
 from __future__ import annotations
@@ -48,11 +51,21 @@ from transfer import replay
 
 
 class FinetuneSAC(SAC):
-    """SAC that explores with its (pretrained) policy from the first step and holds the actor and the
-    entropy temperature still until env step `actor_starts` (critic warm-up: their learning rates are 0,
-    so Adam leaves them unchanged while the critics adapt to the new fidelity's returns)."""
+    """SAC that explores with its (pretrained) policy from the first step, holds the actor and the entropy
+    temperature still until env step `actor_starts` (critic warm-up: their learning rates are 0, so Adam
+    leaves them unchanged while the critics adapt to the new fidelity's returns), and then, while
+    `anchor_weight` > 0, pulls the actor towards the pretrained one.
+
+    The anchor adds `weight * mean |a(s) - a0(s)|^2` to the actor loss, a(s) and a0(s) the deterministic
+    (squashed, in [-1, 1]) actions of the actor and of the pretrained actor at a batch of replay
+    observations; the weight falls linearly from `anchor_weight` at `actor_starts` to 0 at `actor_starts +
+    anchor_steps`. It keeps the actor from following young critics, fitted to a small on-policy buffer,
+    into actions where they extrapolate (the early dip, docs/transfer.md)."""
 
     actor_starts: int = 0
+    anchor_weight: float = 0.0
+    anchor_steps: int = 0
+    anchor_model: str | None = None  # the pretrained model.zip whose actor is the anchor
 
     def _sample_action(self, learning_starts, action_noise=None, n_envs=1):
         return super()._sample_action(0, action_noise, n_envs)
@@ -63,6 +76,47 @@ class FinetuneSAC(SAC):
             for optimizer in (self.actor.optimizer, self.ent_coef_optimizer):
                 for group in getattr(optimizer, "param_groups", []):
                     group["lr"] = 0.0
+
+    def _excluded_save_params(self) -> list[str]:
+        return [*super()._excluded_save_params(), "_anchor"]
+
+    def current_anchor_weight(self) -> float:
+        """The anchor's weight at the current env step."""
+        if self.anchor_steps <= 0:
+            return 0.0
+        left = 1.0 - (self.num_timesteps - self.actor_starts) / self.anchor_steps
+        return self.anchor_weight * min(max(left, 0.0), 1.0)
+
+    def _setup_learn(self, *args, **kwargs):
+        result = super()._setup_learn(*args, **kwargs)
+        if self.anchor_weight > 0 and getattr(self, "_anchor", None) is None:
+            self._anchor = _frozen_actor(Path(self.anchor_model), self.device)
+            self.actor.optimizer.register_step_pre_hook(self._anchor_gradient)
+        return result
+
+    def _anchor_gradient(self, optimizer, args, kwargs) -> None:
+        """Optimizer pre-step hook: add the anchor's gradient to the actor loss's."""
+        import torch
+
+        weight = self.current_anchor_weight()
+        if weight <= 0 or self.num_timesteps < self.actor_starts:
+            return
+        obs = self.replay_buffer.sample(self.batch_size, env=self._vec_normalize_env).observations
+        with torch.no_grad():
+            target = self._anchor(obs, deterministic=True)
+        loss = weight * ((self.actor(obs, deterministic=True) - target) ** 2).sum(dim=1).mean()
+        loss.backward()
+        self.logger.record("train/anchor_loss", loss.item())
+
+
+def _frozen_actor(model: Path, device):
+    """The actor of the SAC model.zip at `model`, without gradients."""
+    if not model.is_file():
+        raise RunError(f"the anchor policy {model} (this run's --init) is gone; put it back there to "
+                       "continue the run")
+    actor = SAC.load(model, device=device).actor
+    actor.requires_grad_(False)
+    return actor
 
 
 @dataclass(frozen=True)
@@ -131,6 +185,10 @@ def parse_args(argv: list[str] | None) -> argparse.Namespace:
     p.add_argument("--buffer", type=parse_buffer, default="drop", help="keep, drop (default) or FRACTION")
     p.add_argument("--critic-warmup", type=int, default=1000, metavar="STEPS",
                    help="critic-only updates for this many env steps (default 1000)")
+    p.add_argument("--anchor-weight", type=float, default=0.0, metavar="W",
+                   help="weight of the pull towards the pretrained actions once the actor starts (default 0)")
+    p.add_argument("--anchor-steps", type=int, default=3000, metavar="STEPS",
+                   help="env steps over which the anchor's weight falls to 0 (default 3000)")
     p.add_argument("--learning-rate", type=float, help="learning rate (default: the pretrained one)")
     p.add_argument("--ent-coef", type=parse_ent_coef, default="keep",
                    help="keep (default), VALUE or auto:VALUE")
@@ -141,8 +199,9 @@ def parse_args(argv: list[str] | None) -> argparse.Namespace:
     for name in ("total_steps", "n_envs", "learning_rate"):
         if getattr(ns, name) is not None and getattr(ns, name) <= 0:
             p.error(f"--{name.replace('_', '-')} must be positive")
-    if ns.critic_warmup < 0:
-        p.error("--critic-warmup must be >= 0")
+    for name in ("critic_warmup", "anchor_weight", "anchor_steps"):
+        if getattr(ns, name) < 0:
+            p.error(f"--{name.replace('_', '-')} must be >= 0")
     check_worker_args(p, ns)
     ns.n_envs = ns.workers or ns.n_envs
     if ns.resume is None and ns.init is None:
@@ -166,6 +225,7 @@ def resolve_config(args: argparse.Namespace, init: Init, init_data: dict) -> dic
         "init_steps": int(init_data["num_timesteps"]), "init_env": init_cfg.get("env"),
         "init_preset": init_cfg.get("preset"), "init_seed": init_cfg.get("seed"),
         "buffer": args.buffer, "critic_warmup": args.critic_warmup,
+        "anchor_weight": args.anchor_weight, "anchor_steps": args.anchor_steps,
         "learning_rate": args.learning_rate or float(init_data["learning_rate"]), "ent_coef": args.ent_coef,
     }
     host = hosting(args.sim, int(cfg["n_envs"]), args)
@@ -231,6 +291,9 @@ def model_factory(init: Init, carried: dict | None):
                                  learning_starts=starts, learning_rate=options["learning_rate"],
                                  tensorboard_log=str(run_dir / "tb"), verbose=0, **settings)
         model.actor_starts = starts + int(options["critic_warmup"])
+        model.anchor_weight = float(options.get("anchor_weight", 0.0))
+        model.anchor_steps = int(options.get("anchor_steps", 0))
+        model.anchor_model = str(init.model)
         model.num_timesteps = 0  # steps in the new fidelity
         model.set_random_seed(int(cfg["seed"]))
         model.buffer_size = int(sac["buffer_size"]) + n_carried

@@ -91,7 +91,8 @@ def test_evaluate_writes_everything_for_two_controllers(tmp_path, sac_zips):
             assert agg["mean"] == pytest.approx(np.mean(vals)) and agg["n"] == 2
     table = (out / "table.md").read_text()
     assert "| -120° | 60° |" in table
-    assert table.count("| baseline |") == 7 and table.count("| match/model |") == 7
+    rows = len(METRIC_KEYS)  # one per metric and controller
+    assert table.count("| baseline |") == rows and table.count("| match/model |") == rows
     for fig in OUTPUTS[2:]:
         img = iio.imread(out / fig)
         assert img.ndim == 3 and img.shape[0] > 200 and img.shape[1] > 400 and img.std() > 10, fig

@@ -47,6 +47,7 @@ def test_straight_line_at_constant_speed_off_target():
     traj = make(pos=np.outer(u * T, d), vel=np.tile(u * d, (len(T), 1)), heading=beta)
     m = trial_metrics(traj, L)
     assert m["direction_error_deg"] == pytest.approx(20.0)
+    assert m["mean_velocity_direction_error_deg"] == pytest.approx(20.0)
     assert m["max_forward_speed_bl_s"] == pytest.approx(0.5)
     assert m["displacement_bl"] == pytest.approx(0.5 * 1.0 * math.cos(beta))  # 0.5 BL/s for 1 s, projected
     assert m["max_angular_velocity_deg_s"] == pytest.approx(0.0)
@@ -55,6 +56,19 @@ def test_straight_line_at_constant_speed_off_target():
     assert m["stage1_duration_s"] == pytest.approx(1.0)
     assert m["stage1_completed"] is False
     assert m["stage1_max_speed_bl_s"] == pytest.approx(0.5)
+
+
+def test_a_velocity_swinging_about_the_target_errs_only_in_the_steady_state_error():
+    """The velocity swings +-20 deg about the target at 5 Hz (a tail beat, sampled at 50 Hz: one period in
+    the 10-sample window): the instantaneous errors average 20 deg x the mean |sin| of those samples, the
+    window's mean velocity points at the target."""
+    u, swing = 0.16, np.radians(20.0) * np.sin(2 * math.pi * 5.0 * T)
+    vel = u * np.stack([np.cos(swing), np.sin(swing)], axis=1)
+    traj = make(pos=np.cumsum(vel, axis=0) * DT, vel=vel, heading=swing)
+    m = trial_metrics(traj, L)
+    expected = 20.0 * np.mean(np.abs(np.sin(2 * math.pi * 5.0 * T[-10:])))
+    assert m["direction_error_deg"] == pytest.approx(expected) and expected > 10.0
+    assert m["mean_velocity_direction_error_deg"] == pytest.approx(0.0, abs=1e-6)
 
 
 def test_at_rest_the_heading_stands_in_for_the_velocity_direction():

@@ -8,6 +8,9 @@ Definitions (also in docs/evaluation.md):
 - direction error: |wrap(target − swimming direction)| in degrees, per sample.
 - steady-state direction error: mean of that over the last `STEADY_WINDOW_S` = 0.2 s of the episode,
   i.e. the last round(0.2 / dt) samples (10 control steps at dt = 0.02 s).
+- mean-velocity direction error (not in the paper): |wrap(target − direction of the CoM velocity averaged
+  over the same window)|, in degrees: where the fish heads over the window, without the swing of the
+  instantaneous velocity over a tail beat that the steady-state error also averages.
 - forward speed: CoM velocity projected on the head's forward axis (body frame x), in BL/s.
 - displacement: (X(t) − X(0)) · p, the CoM displacement projected on the unit target direction p, in BL.
 - angular velocity: |yaw rate of the head link|, in deg/s.
@@ -33,6 +36,7 @@ REST_SPEED = 1e-6  # m/s, below this the velocity direction is undefined and the
 
 METRIC_KEYS = (
     "direction_error_deg",
+    "mean_velocity_direction_error_deg",
     "max_forward_speed_bl_s",
     "displacement_bl",
     "max_angular_velocity_deg_s",
@@ -110,6 +114,12 @@ def accel_goal_bl_s2(traj: Trajectory, body_length: float) -> np.ndarray:
     return np.gradient(traj.com_vel @ traj.target_unit, traj.time) / body_length
 
 
+def mean_velocity_direction_error_deg(traj: Trajectory, window_s: float = STEADY_WINDOW_S) -> float:
+    """deg: |target minus the direction of the CoM velocity averaged over the steady window|."""
+    v = traj.com_vel[steady_window(traj, window_s)].mean(axis=0)
+    return float(abs(np.degrees(wrap_angle(traj.target - np.arctan2(v[1], v[0])))))
+
+
 def steady_window(traj: Trajectory, window_s: float = STEADY_WINDOW_S) -> slice:
     """The last round(window_s / dt) samples (dt = median sample spacing), at least one."""
     dt = float(np.median(np.diff(traj.time)))
@@ -124,12 +134,14 @@ def stage1_end_index(traj: Trajectory) -> int | None:
 
 
 def trial_metrics(traj: Trajectory, body_length: float) -> dict[str, float | bool]:
-    """The seven Table III / Fig. 5 metrics of one episode (keys `METRIC_KEYS`) plus `stage1_completed`."""
+    """The seven Table III / Fig. 5 metrics and the mean-velocity direction error of one episode (keys
+    `METRIC_KEYS`) plus `stage1_completed`."""
     end = stage1_end_index(traj)
     stage1 = slice(0, end) if end is not None else slice(None)
     speed = np.linalg.norm(traj.com_vel, axis=1) / body_length
     return {
         "direction_error_deg": float(np.mean(direction_error_deg(traj)[steady_window(traj)])),
+        "mean_velocity_direction_error_deg": mean_velocity_direction_error_deg(traj),
         "max_forward_speed_bl_s": float(np.max(forward_speed_bl_s(traj, body_length))),
         "displacement_bl": float(displacement_bl(traj, body_length)[-1]),
         "max_angular_velocity_deg_s": float(np.degrees(np.max(np.abs(traj.yaw_rate)))),

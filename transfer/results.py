@@ -73,6 +73,7 @@ def write_metrics_json(path: Path, results: list[TrialResult], protocol: dict) -
 
 TABLE_ROWS = (
     ("direction_error_deg", "Steady-state direction error [deg]", 1),
+    ("mean_velocity_direction_error_deg", "Mean-velocity direction error [deg] (not in the paper)", 1),
     ("max_forward_speed_bl_s", "Max forward speed [BL/s]", 2),
     ("displacement_bl", "Displacement along goal [BL]", 2),
     ("max_angular_velocity_deg_s", "Max angular velocity [deg/s]", 1),

@@ -1,0 +1,1 @@
+../../docs/results/pretrain_fast_calib_rand_s0/config.yaml

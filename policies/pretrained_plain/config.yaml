@@ -1,0 +1,1 @@
+../../docs/results/pretrain_fast_plain_s0/config.yaml

@@ -12,10 +12,17 @@ DEMO_RUN := $(DEMO)/pretrain
 DEMO_LBM ?= cpu
 DEMO_FT_STEPS ?= 1000
 DEMO_FT := $(DEMO)/finetune
+# `make results`: the paper's protocol for the shipped policies (policies/) in both fidelities, Fig. 6 and
+# docs/results.md, no training; RESULTS_TRIALS=1 for a quicker look
+RESULTS_DIRECTIONS ?= 15:165:15
+RESULTS_TRIALS ?= 5
+RESULTS := docs/results
+# the LBM body the shipped fine-tunes were trained with (policies/*/provenance.yaml), for the flow figure
+RESULTS_FLOW_LBM := --resolution refined --lbm body=ib --lbm wall=no_slip --lbm coupling_intervals=1
 # pytest worker processes: the suite's time is mostly Taichi compiling kernels, one core per process
 TEST_WORKERS ?= 2
 
-.PHONY: setup demo test test-slow lint bench clean
+.PHONY: setup demo results test test-slow lint bench clean
 
 setup: $(VENV)/.installed
 
@@ -48,6 +55,18 @@ demo: setup
 		--out $(DEMO)/compare --overwrite
 	@echo "demo outputs in $(DEMO)/: learning_curve.png, eval/ (table.md, metrics.json, figures), video_60deg.mp4,"
 	@echo "  finetune/ (the policy fine-tuned in the LBM), compare/ (report.md: MuJoCo vs zero-shot vs fine-tuned)"
+
+results: setup
+	$(PY) -m transfer.compare --pretrained policies/pretrained_plain --finetuned policies/finetuned_plain_refined_ib \
+		--directions $(RESULTS_DIRECTIONS) --trials $(RESULTS_TRIALS) --out $(RESULTS)/protocol_plain --overwrite
+	$(PY) -m transfer.compare --pretrained policies/pretrained_calib_rand \
+		--finetuned policies/finetuned_calib_rand_refined_ib --directions $(RESULTS_DIRECTIONS) \
+		--trials $(RESULTS_TRIALS) --out $(RESULTS)/protocol_calib_rand --overwrite
+	$(PY) -m transfer.flow_figure --controller policies/finetuned_plain_refined_ib/model.zip --direction 45 \
+		$(RESULTS_FLOW_LBM) --out docs/figures/results_fig6_45deg.png --overwrite
+	$(PY) -m transfer.results_page --arm plain=$(RESULTS)/protocol_plain \
+		--arm "calibrated + randomized=$(RESULTS)/protocol_calib_rand" --flow docs/figures/results_fig6_45deg.png \
+		--out docs/results.md
 
 test: setup
 	$(PY) -m ruff check .

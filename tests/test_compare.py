@@ -171,6 +171,7 @@ def test_report_has_every_section_and_figure(report):
         assert (report["out"] / name).stat().st_size > 10_000, name
     assert "`lattice=D2Q9`, `dx=0.04`" in md and "`smagorinsky=0.2`" in md  # the LBM runs' settings
     assert "not one of the --pretrained runs" not in md  # the fine-tuned run names the pretrained one
+    assert set(report["doc"]["wall_s"]) == {"mujoco", "lbm"} and report["doc"]["wall_s"]["lbm"] > 0
     for line in ("[1/7] baseline in MuJoCo", "[4/7] pretrained s0 in LBM (high fidelity) (zero-shot)",
                  "[7/7] scratch s1 in LBM"):
         assert line in report["printed"]

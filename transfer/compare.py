@@ -263,16 +263,20 @@ def write_figures(out: Path, pooled_results: dict, gap: dict, curves: dict, lear
     return written
 
 
-def evaluate_all(jobs: list[Job], envs: dict, directions: list[float], trials: int, seed: int) -> dict:
-    """{sim: the protocol's results of every job in that fidelity}, printing which one runs."""
+def evaluate_all(jobs: list[Job], envs: dict, directions: list[float], trials: int,
+                 seed: int) -> tuple[dict, dict]:
+    """({sim: the protocol's results of every job in that fidelity}, {sim: wall s}), printing which one
+    runs."""
     results: dict[str, list] = {sim: [] for sim in envs}
+    wall = dict.fromkeys(envs, 0.0)
     for i, job in enumerate(jobs, 1):
         print(f"[{i}/{len(jobs)}] {job.name} in {SIM_LABELS[job.sim]}{' (zero-shot)' * job.zero_shot}: "
               f"{len(directions)} direction(s) x {trials} trial(s)", flush=True)
         t0 = time.perf_counter()
         results[job.sim] += run_protocol(envs[job.sim], job.controller, job.name, directions, trials, seed)
+        wall[job.sim] += time.perf_counter() - t0
         print(f"    done in {time.perf_counter() - t0:.0f} s", flush=True)
-    return results
+    return results, wall
 
 
 def write_outputs(out: Path, doc: dict, results: dict, runs: list[Run], pooled_results: dict,
@@ -304,7 +308,7 @@ def main(argv: list[str] | None = None) -> int:
     except (UsageError, ProtocolError, ControllerError) as exc:
         return fail(exc)
 
-    results = evaluate_all(jobs, envs, directions, args.trials, args.seed)
+    results, wall = evaluate_all(jobs, envs, directions, args.trials, args.seed)
     protocol = {"directions_deg": directions, "trials": args.trials, "seed": args.seed,
                 "heading_jitter_deg": HEADING_JITTER_DEG, "steady_window_s": STEADY_WINDOW_S,
                 "body_length_m": BODY_LENGTH, "control_dt_s": envs["mujoco"].unwrapped.physics.control_dt,
@@ -319,7 +323,7 @@ def main(argv: list[str] | None = None) -> int:
            "written_utc": now.strftime("%Y-%m-%d %H:%M:%S UTC"),
            "runs": [run_record(r, pretrained) for r in runs],
            "omitted": [note for role, note in OMITTED.items() if not getattr(args, role)],
-           "fidelities": settings, "protocol": protocol,
+           "fidelities": settings, "protocol": protocol, "wall_s": wall,
            "evaluations": {sim: metrics_document(rs, protocol)["controllers"] for sim, rs in results.items()},
            "pooled": {sim: aggregates(rs, protocol) for sim, rs in pooled_results.items()},
            "zero_shot_gap": zero_shot_gap(pooled_results["mujoco"], pooled_results["lbm"]),

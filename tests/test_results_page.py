@@ -1,0 +1,100 @@
+"""transfer.results_page: the page's numbers are those of the comparisons' metrics.json (a synthetic one
+whose answers are computable by hand), the paper's ratios are its Table III's, and bad input is refused."""
+
+import json
+
+import numpy as np
+import pytest
+
+from transfer.metrics import METRIC_KEYS
+from transfer.results_page import PAPER_DIRECTIONS, PAPER_TABLE3, main
+
+DIRECTIONS = [float(d) for d in PAPER_DIRECTIONS]
+# every metric: baseline 1, pretrained 2, fine-tuned 3 in every direction, except the fine-tuned direction
+# error, 0.5 (better than the baseline's 1) at 30 and 45 deg and 4 elsewhere
+LEVEL = {"baseline": 1.0, "pretrained": 2.0, "fine-tuned": 3.0}
+
+
+def fine_tuned_error(direction: float) -> float:
+    return 0.5 if direction in (30.0, 45.0) else 4.0
+
+
+def aggregate(controller: str, key: str, direction: float) -> dict:
+    value = LEVEL[controller]
+    if controller == "fine-tuned" and key == "direction_error_deg":
+        value = fine_tuned_error(direction)
+    return {"mean": value, "std": 0.0, "sem": 0.0, "n": 1}
+
+
+def compare_doc(directions) -> dict:
+    roles = {"mujoco": ("baseline", "pretrained"), "lbm": ("baseline", "pretrained", "fine-tuned")}
+    return {
+        "runs": [{"role": "pretrained", "folder": "policies/p"},
+                 {"role": "finetuned", "folder": "policies/f"}],
+        "fidelities": {"mujoco": {"options": {}}, "lbm": {"options": {"resolution": "refined"}}},
+        "protocol": {"directions_deg": directions, "trials": 5, "seed": 0, "heading_jitter_deg": 2.0,
+                     "steady_window_s": 0.2},
+        "wall_s": {"mujoco": 60.0, "lbm": 540.0},
+        "pooled": {sim: {ctl: {f"{d:g}": {key: aggregate(ctl, key, d) for key in METRIC_KEYS}
+                               for d in directions} for ctl in ctls} for sim, ctls in roles.items()},
+    }
+
+
+def write_compare(folder, directions=DIRECTIONS):
+    folder.mkdir(parents=True)
+    (folder / "metrics.json").write_text(json.dumps(compare_doc(directions)))
+    (folder / "fig5_directions_lbm.png").write_bytes(b"png")
+    return folder
+
+
+def rows_after(md: str, heading: str) -> list[list[str]]:
+    lines = md.splitlines()
+    start = next(i for i, line in enumerate(lines) if line.startswith(heading))
+    rows = []
+    for line in lines[start + 1:]:
+        if line.startswith("|"):
+            rows.append([c.strip() for c in line.strip("|").split("|")])
+        elif rows:
+            break
+    return rows[2:]
+
+
+def test_the_page_carries_the_comparisons_numbers(tmp_path):
+    arm = write_compare(tmp_path / "results" / "protocol_a")
+    out = tmp_path / "results.md"
+    assert main(["--arm", f"A={arm}", "--out", str(out)]) == 0
+    md = out.read_text()
+    assert "evaluation wall time 10 min in all" in md and "`{\"resolution\": \"refined\"}`" in md
+    summary = {row[1]: row[2:] for row in rows_after(md, "## Summary")}
+    assert summary["MuJoCo, baseline"][0] == "1.0" and summary["LBM, pretrained (zero-shot)"][2] == "2.00"
+    mean_error = np.mean([fine_tuned_error(d) for d in DIRECTIONS])
+    assert summary["LBM, fine-tuned"][0] == f"{mean_error:.1f}"
+    ratios = {row[0]: row[1:] for row in rows_after(md, "## Ours ÷ baseline")}
+    ours, theirs = (np.array(v) for v in PAPER_TABLE3["stage1_max_speed_bl_s"])
+    assert ratios["Stage I max speed"] == [f"{np.mean(ours / theirs):.2f}", "2.00", "2.00", "3.00"]
+    wins = rows_after(md, "## Fine-tuned against the baseline")
+    assert wins[0] == ["30°", "**0.5 / 1.0**", "**3.00 / 1.00**"] and wins[2][1] == "4.0 / 1.0"
+    assert "A: direction error in 2, displacement in 7 of 7 directions" in md
+    assert "](results/protocol_a/fig5_directions_lbm.png)" in md  # relative to the page
+
+
+def test_a_protocol_without_the_papers_directions_says_so(tmp_path):
+    arm = write_compare(tmp_path / "a", [60.0, 150.0])
+    out = tmp_path / "page.md"
+    assert main(["--arm", f"A={arm}", "--out", str(out)]) == 0
+    assert "lacks the paper's directions [30, 45, 90, 120, 135]" in out.read_text()
+
+
+def test_bad_arms_are_refused_before_writing(tmp_path, capsys):
+    out = tmp_path / "page.md"
+    assert main(["--arm", str(tmp_path), "--out", str(out)]) == 2
+    assert "use LABEL=DIR" in capsys.readouterr().err
+    assert main(["--arm", f"A={tmp_path / 'none'}", "--out", str(out)]) == 2
+    assert "run python -m transfer.compare" in capsys.readouterr().err
+    a, b = write_compare(tmp_path / "a"), write_compare(tmp_path / "b", [60.0])
+    assert main(["--arm", f"A={a}", "--arm", f"B={b}", "--out", str(out)]) == 2
+    assert "different protocols" in capsys.readouterr().err
+    assert main(["--arm", f"A={a}", "--flow", str(tmp_path / "no.png"), "--out", str(out)]) == 2
+    assert not out.exists()
+    with pytest.raises(SystemExit):
+        main(["--out", str(out)])  # --arm is required

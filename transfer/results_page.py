@@ -1,0 +1,284 @@
+"""docs/results.md from `transfer.compare` runs, one per arm: every number on the page comes from them.
+
+    python -m transfer.results_page --arm plain=docs/results/protocol_plain \\
+        --arm "calibrated + randomized"=docs/results/protocol_calib_rand \\
+        [--flow docs/figures/results_fig6_45deg.png] [--out docs/results.md]
+
+`make results` runs the comparisons from the shipped policies (policies/), the flow figure, then this. The
+page: what ran and what it cost, the summary per arm and fidelity (means over the directions), ours ÷
+baseline beside the paper's Table III ratios, the directions where the fine-tuned policy beats the baseline
+in the LBM, and the figures (paths relative to the page). Pooled means of the compare report
+(`pooled` in its metrics.json); definitions in docs/evaluation.md.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import sys
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+
+from transfer.cli import UsageError, fail
+
+# the paper's Table III (ours / Su et al.'s baseline), its directions: mean ± SEM, 5 trials
+PAPER_DIRECTIONS = (30, 45, 60, 90, 120, 135, 150)
+PAPER_TABLE3 = {
+    "max_angular_velocity_deg_s": (
+        (707.5, 765.1, 691.0, 665.1, 771.5, 525.3, 681.2),
+        (684.1, 690.7, 699.1, 518.7, 489.0, 467.9, 433.6),
+    ),
+    "max_accel_goal_bl_s2": (
+        (26.3, 30.1, 33.5, 27.4, 22.7, 20.6, 17.4),
+        (22.6, 20.8, 21.3, 12.6, 7.6, 5.3, 8.5),
+    ),
+    "stage1_duration_s": (
+        (0.140, 0.180, 0.224, 0.240, 0.280, 0.328, 0.336),
+        (0.140, 0.180, 0.200, 0.240, 0.300, 0.332, 0.396),
+    ),
+    "stage1_max_speed_bl_s": ((1.4, 1.5, 1.7, 1.6, 1.5, 1.6, 1.3), (0.5, 0.7, 0.7, 0.7, 0.4, 0.3, 0.3)),
+}
+SUMMARY = (
+    ("direction_error_deg", "direction error [deg]", 1),
+    ("mean_velocity_direction_error_deg", "mean-velocity direction error [deg]", 1),
+    ("displacement_bl", "displacement [BL]", 2),
+    ("max_forward_speed_bl_s", "max forward speed [BL/s]", 2),
+    ("stage1_max_speed_bl_s", "Stage I max speed [BL/s]", 2),
+    ("max_accel_goal_bl_s2", "max acc. along goal [BL/s²]", 1),
+)
+RATIO_LABELS = {
+    "max_angular_velocity_deg_s": "max angular velocity",
+    "max_accel_goal_bl_s2": "max acc. along goal",
+    "stage1_duration_s": "Stage I duration",
+    "stage1_max_speed_bl_s": "Stage I max speed",
+}
+# (fidelity, controller) rows of an arm, in page order
+ROWS = (
+    ("mujoco", "baseline"),
+    ("mujoco", "pretrained"),
+    ("lbm", "baseline"),
+    ("lbm", "pretrained"),
+    ("lbm", "fine-tuned"),
+)
+ROW_LABELS = {
+    ("mujoco", "baseline"): "MuJoCo, baseline",
+    ("mujoco", "pretrained"): "MuJoCo, pretrained",
+    ("lbm", "baseline"): "LBM, baseline",
+    ("lbm", "pretrained"): "LBM, pretrained (zero-shot)",
+    ("lbm", "fine-tuned"): "LBM, fine-tuned",
+}
+
+
+@dataclass(frozen=True)
+class Arm:
+    """One arm's `transfer.compare` output folder and its metrics.json."""
+
+    label: str
+    folder: Path
+    doc: dict
+
+    @classmethod
+    def read(cls, spec: str) -> Arm:
+        label, sep, folder = spec.partition("=")
+        path = Path(folder) / "metrics.json"
+        if not sep or not label:
+            raise UsageError(f"--arm {spec!r}: use LABEL=DIR (a transfer.compare output folder)")
+        if not path.is_file():
+            raise UsageError(
+                f"--arm {spec!r}: no {path}; run python -m transfer.compare --out {folder} first"
+            )
+        doc = json.loads(path.read_text())
+        if "pooled" not in doc or "protocol" not in doc:
+            raise UsageError(f"{path} is not a transfer.compare metrics.json (no pooled / protocol)")
+        return cls(label, Path(folder), doc)
+
+    def has(self, sim: str, controller: str) -> bool:
+        return controller in self.doc["pooled"].get(sim, {})
+
+    def values(self, sim: str, controller: str, key: str, directions=None) -> np.ndarray:
+        """Per-direction means of one metric (all directions of the protocol unless given)."""
+        per_dir = self.doc["pooled"][sim][controller]
+        names = [f"{d:g}" for d in directions] if directions is not None else list(per_dir)
+        return np.array([per_dir[name][key]["mean"] for name in names])
+
+    def ratio(self, sim: str, controller: str, key: str) -> float:
+        """Mean over the paper's directions of ours ÷ baseline (per-direction means), as the paper's."""
+        ours = self.values(sim, controller, key, PAPER_DIRECTIONS)
+        return float(np.mean(ours / self.values(sim, "baseline", key, PAPER_DIRECTIONS)))
+
+
+def paper_ratio(key: str) -> float:
+    ours, baseline = (np.array(v) for v in PAPER_TABLE3[key])
+    return float(np.mean(ours / baseline))
+
+
+def header(arms: list[Arm], command: str, out: Path) -> list[str]:
+    protocol = arms[0].doc["protocol"]
+    dirs = protocol["directions_deg"]
+    lbm = arms[0].doc["fidelities"]["lbm"]["options"]
+    wall = sum(sum(a.doc.get("wall_s", {}).values()) for a in arms)
+    lines = [
+        "# Results: the paper's experiments in both fidelities",
+        "",
+        f"Written by `{command}` from the `transfer.compare` runs below (`make results` runs them from the "
+        "shipped policies in `policies/`, no training). Protocol: directions "
+        f"{dirs[0]:g}°–{dirs[-1]:g}° ({len(dirs)}), {protocol['trials']} trials each, "
+        f"seed {protocol['seed']}, "
+        f"start heading +x ± {protocol['heading_jitter_deg']:g}°, {protocol['steady_window_s']:g} s steady "
+        f"window; LBM options `{json.dumps(lbm)}`; evaluation wall time {wall / 60:.0f} min in all. "
+        "Definitions: docs/evaluation.md; full per-direction tables in each arm's report.md.",
+        "",
+    ]
+    for arm in arms:
+        runs = ", ".join(f"{r['role']} `{r['folder']}`" for r in arm.doc["runs"])
+        report = arm.folder / "report.md"
+        lines.append(f"- **{arm.label}**: [{report}]({_relative(report, out)}) ({runs})")
+    return [*lines, ""]
+
+
+def summary_table(arms: list[Arm]) -> list[str]:
+    lines = [
+        "## Summary",
+        "",
+        "Means over the directions of the per-direction means (runs pooled).",
+        "",
+        "| arm | fidelity, controller | " + " | ".join(label for _, label, _ in SUMMARY) + " |",
+        "|---|---|" + "---:|" * len(SUMMARY),
+    ]
+    for arm in arms:
+        for sim, ctl in ROWS:
+            if arm.has(sim, ctl):
+                cells = [f"{np.mean(arm.values(sim, ctl, key)):.{digits}f}" for key, _, digits in SUMMARY]
+                lines.append(f"| {arm.label} | {ROW_LABELS[sim, ctl]} | " + " | ".join(cells) + " |")
+    return [*lines, ""]
+
+
+def ratio_table(arms: list[Arm]) -> list[str]:
+    dirs = ", ".join(f"{d}°" for d in PAPER_DIRECTIONS)
+    title = ["## Ours ÷ baseline, beside the paper's Table III", ""]
+    missing = [d for d in PAPER_DIRECTIONS if d not in arms[0].doc["protocol"]["directions_deg"]]
+    if missing:
+        return [*title, f"Not computed: the protocol lacks the paper's directions {missing} (run the "
+                "comparisons with --directions 15:165:15).", ""]
+    cols = [(arm, sim, ctl) for arm in arms for sim, ctl in ROWS if ctl != "baseline" and arm.has(sim, ctl)]
+    lines = [
+        *title,
+        f"Mean over the paper's directions ({dirs}) of policy ÷ baseline, each in its own fidelity.",
+        "",
+        "| metric | paper (CFD) | " + " | ".join(f"{a.label}: {ROW_LABELS[s, c]}" for a, s, c in cols) + " |",
+        "|---|---:|" + "---:|" * len(cols),
+    ]
+    for key, label in RATIO_LABELS.items():
+        cells = [f"{a.ratio(s, c, key):.2f}" for a, s, c in cols]
+        lines.append(f"| {label} | {paper_ratio(key):.2f} | " + " | ".join(cells) + " |")
+    return [*lines, ""]
+
+
+def wins_table(arms: list[Arm]) -> list[str]:
+    arms = [a for a in arms if a.has("lbm", "fine-tuned")]
+    if not arms:
+        return []
+    dirs = arms[0].doc["protocol"]["directions_deg"]
+    lines = [
+        "## Fine-tuned against the baseline in the LBM, per direction",
+        "",
+        "Direction error [deg] and displacement along the goal [BL], fine-tuned / baseline; **bold**: the "
+        "fine-tuned policy is better.",
+        "",
+        "| direction | "
+        + " | ".join(f"{a.label}: direction error | {a.label}: displacement" for a in arms)
+        + " |",
+        "|---:|" + "---:|" * (2 * len(arms)),
+    ]
+    for i, d in enumerate(dirs):
+        cells = []
+        for arm in arms:
+            for key, better in (("direction_error_deg", np.less), ("displacement_bl", np.greater)):
+                ft, base = arm.values("lbm", "fine-tuned", key)[i], arm.values("lbm", "baseline", key)[i]
+                text = f"{ft:.2f} / {base:.2f}" if key == "displacement_bl" else f"{ft:.1f} / {base:.1f}"
+                cells.append(f"**{text}**" if better(ft, base) else text)
+        lines.append(f"| {d:g}° | " + " | ".join(cells) + " |")
+    counts = ", ".join(
+        f"{a.label}: direction error in {_wins(a, 'direction_error_deg', np.less)}, "
+        f"displacement in {_wins(a, 'displacement_bl', np.greater)} of {len(dirs)} directions"
+        for a in arms
+    )
+    return [*lines, "", f"Fine-tuned better than the baseline: {counts}.", ""]
+
+
+def _wins(arm: Arm, key: str, better) -> int:
+    return int(np.sum(better(arm.values("lbm", "fine-tuned", key), arm.values("lbm", "baseline", key))))
+
+
+def figures(arms: list[Arm], flow: Path | None, page: Path) -> list[str]:
+    lines = ["## Figures", ""]
+    for arm in arms:
+        for name, caption in (
+            ("fig5_directions_lbm.png", "Fig. 5, LBM: per direction"),
+            ("fig5_directions_mujoco.png", "Fig. 5, MuJoCo: per direction"),
+            ("fig4_timeseries_lbm.png", "Fig. 4, LBM: 60° time series"),
+            ("fig4_timeseries_mujoco.png", "Fig. 4, MuJoCo: 60° time series"),
+            ("learning_curves.png", "learning in the LBM"),
+        ):
+            if (arm.folder / name).is_file():
+                lines.append(f"![{arm.label}: {caption}]({_relative(arm.folder / name, page)})")
+        lines.append("")
+    if flow is not None:
+        lines += [f"![Fig. 6: the flow round a C-start towards 45°]({_relative(flow, page)})", ""]
+    return lines
+
+
+def _relative(path: Path, page: Path) -> str:
+    return Path(os.path.relpath(path.resolve(), page.resolve().parent)).as_posix()
+
+
+def page(arms: list[Arm], flow: Path | None, out: Path, command: str) -> str:
+    return "\n".join(
+        [
+            *header(arms, command, out),
+            *summary_table(arms),
+            *ratio_table(arms),
+            *wins_table(arms),
+            *figures(arms, flow, out),
+        ]
+    )
+
+
+def main(argv: list[str] | None = None) -> int:
+    argv = sys.argv[1:] if argv is None else list(argv)
+    ap = argparse.ArgumentParser(
+        prog="python -m transfer.results_page",
+        description=__doc__,
+        formatter_class=argparse.RawDescriptionHelpFormatter,
+    )
+    ap.add_argument(
+        "--arm",
+        action="append",
+        required=True,
+        metavar="LABEL=DIR",
+        help="an arm's label and its transfer.compare output folder (repeat per arm)",
+    )
+    ap.add_argument("--flow", type=Path, help="the flow figure (transfer.flow_figure) to show")
+    ap.add_argument(
+        "--out", type=Path, default=Path("docs/results.md"), help="the page (default docs/results.md)"
+    )
+    args = ap.parse_args(argv)
+    try:
+        arms = [Arm.read(spec) for spec in args.arm]
+        if len({json.dumps(a.doc["protocol"], sort_keys=True) for a in arms}) > 1:
+            raise UsageError("the arms ran different protocols (directions, trials or seed); run them alike")
+        if args.flow is not None and not args.flow.is_file():
+            raise UsageError(f"--flow {args.flow}: no such figure; run python -m transfer.flow_figure first")
+    except UsageError as exc:
+        return fail(exc)
+    command = " ".join(["python -m transfer.results_page", *argv])
+    args.out.write_text(page(arms, args.flow, args.out, command))
+    print(f"wrote {args.out}")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

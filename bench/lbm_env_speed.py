@@ -18,6 +18,12 @@ boundary forcing, force readout; for `--body sharp` classification, refill, link
 level's stream/collide steps and "interface" (the transfers between levels and the window moves).
 On a GPU, kernel launches are asynchronous, so there the split
 between lbm and ib is indicative only.
+
+Overhead (issue 27's figure): the production sweep's MLUPS, measured in the same process right after the
+episodes (bench/lbm_speed.py's periodic box: D3Q19 128x96x32 or D2Q9 512x256, regularized + Smagorinsky,
+no force read), divided by the env's cell updates (all levels) per wall second: 1 would mean that the
+episode costs only its cell updates at the sweep's speed; everything else (smaller grids, the interface,
+the body boundary, MuJoCo, Python) makes it larger.
 """
 
 from __future__ import annotations
@@ -29,6 +35,7 @@ import time
 
 import gymnasium
 import numpy as np
+from lbm_speed import CONFIGS, OPERATORS, make_solver, median_time
 
 import training  # noqa: F401  (registers the env)
 from fidelity.cli import lbm_option
@@ -63,6 +70,14 @@ def cell_updates(physics) -> int:
     return sum(int(np.prod(lv.solver.shape)) * 2**k * physics.substeps for k, lv in enumerate(levels))
 
 
+def production_sweep_mlups(lattice: str, steps: int = 20, repeats: int = 5) -> float:
+    """MLUPS of bench/lbm_speed.py's production row for `lattice` (median of `repeats` blocks)."""
+    shape = next(shape for name, shape in CONFIGS.values() if name == lattice)
+    solver = make_solver(lattice, shape, *OPERATORS[""])
+    solver.step(1)
+    return int(np.prod(shape)) / median_time(solver.step, steps, repeats)[0] / 1e6
+
+
 def body_spec(text: str) -> tuple[str, dict]:
     """`BODY[,KEY=VALUE...]` -> (body, LBMConfig overrides), e.g. "ib,coupling_intervals=1"."""
     body, *pairs = text.split(",")
@@ -94,6 +109,7 @@ def measure(preset: str, lattice: str, body: str, episodes: int = 3, seed: int =
                cell_updates_per_physics_step=cell_updates(physics), body=body, options=options,
                wall=physics.config.body_wall, coupling_intervals=physics.config.coupling_intervals,
                markers=physics.ib.n if physics.ib is not None else 0,
+               physics_dt_s=physics.physics_dt,
                sharp_cells=dict(zip(("band", "solid", "refilled"), physics.sharp.counts, strict=True))
                if physics.sharp is not None else {}, lbm_substeps=physics.substeps)
     env.close()
@@ -121,8 +137,15 @@ def main(argv=None) -> int:
     results = {}
     for preset in args.preset or ["cpu", "fine", "refined"]:
         for spec, (body, options) in specs.items():
-            report(preset, spec, results.setdefault(f"{preset}:{spec}", measure(
-                preset, args.lattice, body, args.episodes, **options)))
+            results[f"{preset}:{spec}"] = measure(preset, args.lattice, body, args.episodes, **options)
+    sweep = production_sweep_mlups(args.lattice)
+    print(f"production sweep ({args.lattice}, bench/lbm_speed.py's box, same process): {sweep:.0f} MLUPS")
+    for key, r in results.items():
+        updates_per_physical_s = r["cell_updates_per_physics_step"] / r["physics_dt_s"]
+        r["env_mlups_wall"] = updates_per_physical_s / r["wall_per_physical_s"] / 1e6
+        r["production_sweep_mlups"] = sweep
+        r["overhead"] = sweep / r["env_mlups_wall"]
+        report(*key.split(":", 1), r)
     print(f"load average {os.getloadavg()[0]:.2f} (2-core machine: > 0.5 means other work shared the cores)")
     if args.json:
         print(json.dumps(results))
@@ -140,7 +163,9 @@ def report(preset: str, label: str, r: dict) -> None:
           f"updates per 4 ms, {skin}, {r['lbm_substeps']} window steps per 4 ms): "
           f"{r['wall_per_physical_s']:.3f} s wall per physical s (median of {r['episodes']}, range "
           f"{r['range_wall_per_physical_s'][0]:.3f}-{r['range_wall_per_physical_s'][1]:.3f})  [{parts}]  "
-          f"fluid [{levels}]  LBM {r['lbm_mlups']:.0f} MLUPS", flush=True)
+          f"fluid [{levels}]  LBM {r['lbm_mlups']:.0f} MLUPS; env {r['env_mlups_wall']:.1f} cell-update "
+          f"MLUPS per wall s, overhead {r['overhead']:.1f} (sweep {r['production_sweep_mlups']:.0f})",
+          flush=True)
 
 
 if __name__ == "__main__":

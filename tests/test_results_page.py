@@ -26,11 +26,11 @@ def aggregate(controller: str, key: str, direction: float) -> dict:
     return {"mean": value, "std": 0.0, "sem": 0.0, "n": 1}
 
 
-def compare_doc(directions) -> dict:
+def compare_doc(directions, runs=("policies/p", "policies/f")) -> dict:
     roles = {"mujoco": ("baseline", "pretrained"), "lbm": ("baseline", "pretrained", "fine-tuned")}
     return {
-        "runs": [{"role": "pretrained", "folder": "policies/p"},
-                 {"role": "finetuned", "folder": "policies/f"}],
+        "runs": [{"role": role, "folder": str(folder)} for role, folder in zip(("pretrained", "finetuned"),
+                                                                               runs, strict=True)],
         "fidelities": {"mujoco": {"options": {}}, "lbm": {"options": {"resolution": "refined"}}},
         "protocol": {"directions_deg": directions, "trials": 5, "seed": 0, "heading_jitter_deg": 2.0,
                      "steady_window_s": 0.2},
@@ -40,9 +40,9 @@ def compare_doc(directions) -> dict:
     }
 
 
-def write_compare(folder, directions=DIRECTIONS):
+def write_compare(folder, directions=DIRECTIONS, runs=("policies/p", "policies/f")):
     folder.mkdir(parents=True)
-    (folder / "metrics.json").write_text(json.dumps(compare_doc(directions)))
+    (folder / "metrics.json").write_text(json.dumps(compare_doc(directions, runs)))
     (folder / "fig5_directions_lbm.png").write_bytes(b"png")
     return folder
 
@@ -60,7 +60,10 @@ def rows_after(md: str, heading: str) -> list[list[str]]:
 
 
 def test_the_page_carries_the_comparisons_numbers(tmp_path):
-    arm = write_compare(tmp_path / "results" / "protocol_a")
+    policy = tmp_path / "policy"  # a shipped policy's provenance: its training compute
+    policy.mkdir()
+    (policy / "provenance.yaml").write_text("env_steps: 20000\nwall_time_s: 7200\n")
+    arm = write_compare(tmp_path / "results" / "protocol_a", runs=(policy, tmp_path / "not_shipped"))
     out = tmp_path / "results.md"
     assert main(["--arm", f"A={arm}", "--out", str(out)]) == 0
     md = out.read_text()
@@ -76,6 +79,9 @@ def test_the_page_carries_the_comparisons_numbers(tmp_path):
     assert wins[0] == ["30°", "**0.5 / 1.0**", "**3.00 / 1.00**"] and wins[2][1] == "4.0 / 1.0"
     assert "A: direction error in 2, displacement in 7 of 7 directions" in md
     assert "](results/protocol_a/fig5_directions_lbm.png)" in md  # relative to the page
+    assert f"| `{policy}` | 20,000 | 120 |" in md and "not_shipped" not in md.split("## Compute")[1]
+    assert "- A, LBM, fine-tuned: Stage I max speed 3.00–3.00 BL/s" in md
+    assert "max acc. along goal at 60° 3.0 BL/s², direction error 0.5–4.0°" in md
 
 
 def test_a_protocol_without_the_papers_directions_says_so(tmp_path):

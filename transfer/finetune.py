@@ -23,8 +23,9 @@ Transfer options:
   --ent-coef keep|VALUE|auto:VALUE   the pretrained, auto-tuned temperature (default); a fixed one; or
                                 auto-tuning restarted from VALUE
   --anchor-weight W             pull the actor's actions towards the pretrained actor's (a behaviour-cloning
-  --anchor-steps STEPS          term of weight W, falling linearly to 0 over STEPS env steps once the actor
-                                starts; FinetuneSAC): keeps the early updates from undoing the pretraining
+  --anchor-steps STEPS          term of weight W, default 1, falling linearly to 0 over STEPS env steps,
+                                default 3000, once the actor starts; FinetuneSAC): keeps the first updates
+                                from undoing the pretraining (the early dip, docs/transfer.md); 0: off
 """
 
 from __future__ import annotations
@@ -185,8 +186,9 @@ def parse_args(argv: list[str] | None) -> argparse.Namespace:
     p.add_argument("--buffer", type=parse_buffer, default="drop", help="keep, drop (default) or FRACTION")
     p.add_argument("--critic-warmup", type=int, default=1000, metavar="STEPS",
                    help="critic-only updates for this many env steps (default 1000)")
-    p.add_argument("--anchor-weight", type=float, default=0.0, metavar="W",
-                   help="weight of the pull towards the pretrained actions once the actor starts (default 0)")
+    p.add_argument("--anchor-weight", type=float, default=1.0, metavar="W",
+                   help="weight of the pull towards the pretrained actions once the actor starts (default 1; "
+                        "0: none)")
     p.add_argument("--anchor-steps", type=int, default=3000, metavar="STEPS",
                    help="env steps over which the anchor's weight falls to 0 (default 3000)")
     p.add_argument("--learning-rate", type=float, help="learning rate (default: the pretrained one)")

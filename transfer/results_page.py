@@ -21,6 +21,7 @@ from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
+import yaml
 
 from transfer.cli import UsageError, fail
 
@@ -213,6 +214,59 @@ def _wins(arm: Arm, key: str, better) -> int:
     return int(np.sum(better(arm.values("lbm", "fine-tuned", key), arm.values("lbm", "baseline", key))))
 
 
+def _span(arm: Arm, sim: str, ctl: str, key: str) -> str:
+    v = arm.values(sim, ctl, key)
+    return f"{v.min():.2f}–{v.max():.2f}"
+
+
+def _at(arm: Arm, sim: str, ctl: str, key: str, direction: float) -> str:
+    return f"{arm.values(sim, ctl, key, [direction])[0]:.1f}"
+
+
+def against_paper(arms: list[Arm]) -> list[str]:
+    """The paper's headline numbers beside ours, per arm (the range over the protocol's directions)."""
+    lines = ["## Against the paper", "",
+             "The paper's policy, trained in its CFD: Stage I max speed 1.3–1.7 BL/s (its baseline 0.3–0.7), "
+             "max acceleration along the goal 33.5 BL/s² at 60° (baseline 21.3), peak forward speed ≈ 1.5 "
+             "BL/s, direction error within ≈ 20° at every direction. Here (ranges over the directions):", ""]
+    has_60 = 60.0 in arms[0].doc["protocol"]["directions_deg"]
+    for arm in arms:
+        for sim, ctl in ROWS:
+            if not arm.has(sim, ctl):
+                continue
+            accel = (f", max acc. along goal at 60° {_at(arm, sim, ctl, 'max_accel_goal_bl_s2', 60.0)} BL/s²"
+                     if has_60 else "")
+            errors = arm.values(sim, ctl, "direction_error_deg")
+            lines.append(f"- {arm.label}, {ROW_LABELS[sim, ctl]}: Stage I max speed "
+                         f"{_span(arm, sim, ctl, 'stage1_max_speed_bl_s')} BL/s, peak forward speed "
+                         f"{_span(arm, sim, ctl, 'max_forward_speed_bl_s')} BL/s{accel}, direction error "
+                         f"{errors.min():.1f}–{errors.max():.1f}° (mean-velocity direction error "
+                         f"{np.mean(arm.values(sim, ctl, 'mean_velocity_direction_error_deg')):.1f}° mean)")
+        lines.append("")
+    return [*lines,
+            "Why ours are slower: MuJoCo's inertia fluid model has no added-mass reaction, the push a "
+            "C-start swims on; the LBM at the shipped policies' resolution is not converged, and its C-start "
+            "swims further at every refinement measured (docs/validation.md, docs/lbm.md), so a converged "
+            "fluid would likely give more; the servo (Eq. 7, ±300°/s) caps the bend rate in both.",
+            ""]
+
+
+def compute(arms: list[Arm]) -> list[str]:
+    """Training compute of the compared runs that are shipped policies (their provenance.yaml)."""
+    lines = ["## Compute", "", "| run | env steps | wall time [min] |", "|---|---:|---:|"]
+    seen = set()
+    for arm in arms:
+        for run in arm.doc["runs"]:
+            record = Path(run["folder"]) / "provenance.yaml"
+            if run["folder"] in seen or not record.is_file():
+                continue
+            seen.add(run["folder"])
+            prov = yaml.safe_load(record.read_text())
+            lines.append(f"| `{run['folder']}` | {prov['env_steps']:,} | {prov['wall_time_s'] / 60:.0f} |")
+    wall = sum(sum(a.doc.get("wall_s", {}).values()) for a in arms)
+    return [*lines, "", f"Evaluating them here (the protocol in both fidelities): {wall / 60:.0f} min.", ""]
+
+
 def figures(arms: list[Arm], flow: Path | None, page: Path) -> list[str]:
     lines = ["## Figures", ""]
     for arm in arms:
@@ -242,6 +296,8 @@ def page(arms: list[Arm], flow: Path | None, out: Path, command: str) -> str:
             *summary_table(arms),
             *ratio_table(arms),
             *wins_table(arms),
+        *against_paper(arms),
+        *compute(arms),
             *figures(arms, flow, out),
         ]
     )

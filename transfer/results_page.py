@@ -16,6 +16,7 @@ from __future__ import annotations
 import argparse
 import json
 import os
+import shlex
 import sys
 from dataclasses import dataclass
 from pathlib import Path
@@ -330,7 +331,7 @@ def main(argv: list[str] | None = None) -> int:
             raise UsageError(f"--flow {args.flow}: no such figure; run python -m transfer.flow_figure first")
     except UsageError as exc:
         return fail(exc)
-    command = " ".join(["python -m transfer.results_page", *argv])
+    command = shlex.join(["python", "-m", "transfer.results_page", *argv])
     args.out.write_text(page(arms, args.flow, args.out, command))
     print(f"wrote {args.out}")
     return 0

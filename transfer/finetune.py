@@ -293,8 +293,8 @@ def model_factory(init: Init, carried: dict | None):
                                  learning_starts=starts, learning_rate=options["learning_rate"],
                                  tensorboard_log=str(run_dir / "tb"), verbose=0, **settings)
         model.actor_starts = starts + int(options["critic_warmup"])
-        model.anchor_weight = float(options.get("anchor_weight", 0.0))
-        model.anchor_steps = int(options.get("anchor_steps", 0))
+        model.anchor_weight = float(options["anchor_weight"])
+        model.anchor_steps = int(options["anchor_steps"])
         model.anchor_model = str(init.model)
         model.num_timesteps = 0  # steps in the new fidelity
         model.set_random_seed(int(cfg["seed"]))

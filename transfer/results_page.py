@@ -226,10 +226,15 @@ def _at(arm: Arm, sim: str, ctl: str, key: str, direction: float) -> str:
 
 def against_paper(arms: list[Arm]) -> list[str]:
     """The paper's headline numbers beside ours, per arm (the range over the protocol's directions)."""
+    ours, theirs = PAPER_TABLE3["stage1_max_speed_bl_s"]
+    acc_ours, acc_theirs = (v[PAPER_DIRECTIONS.index(60)] for v in PAPER_TABLE3["max_accel_goal_bl_s2"])
     lines = ["## Against the paper", "",
-             "The paper's policy, trained in its CFD: Stage I max speed 1.3–1.7 BL/s (its baseline 0.3–0.7), "
-             "max acceleration along the goal 33.5 BL/s² at 60° (baseline 21.3), peak forward speed ≈ 1.5 "
-             "BL/s, direction error within ≈ 20° at every direction. Here (ranges over the directions):", ""]
+             "The paper's policy, trained in its CFD: Stage I max speed "
+             f"{min(ours):.1f}–{max(ours):.1f} BL/s (its baseline {min(theirs):.1f}–{max(theirs):.1f}), "
+             f"max acceleration along the goal {acc_ours:.1f} BL/s² at 60° (baseline {acc_theirs:.1f}), peak "
+             "forward speed ≈ 1.5 BL/s, direction error within ≈ 20° at every direction (its text). Here "
+             "(ranges over the directions):",
+             ""]
     has_60 = 60.0 in arms[0].doc["protocol"]["directions_deg"]
     for arm in arms:
         for sim, ctl in ROWS:

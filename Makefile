@@ -17,8 +17,10 @@ DEMO_FT := $(DEMO)/finetune
 RESULTS_DIRECTIONS ?= 15:165:15
 RESULTS_TRIALS ?= 5
 RESULTS := docs/results
-# the LBM body the shipped fine-tunes were trained with (policies/*/provenance.yaml), for the flow figure
-RESULTS_FLOW_LBM := --resolution refined --lbm body=ib --lbm wall=no_slip --lbm coupling_intervals=1
+# the LBM body the shipped fine-tunes were trained with (policies/*/provenance.yaml), for the flow figure and
+# for the resolution error bar: the controllers again at refined2, RESULTS_FINER_DIRECTIONS x 1 trial
+RESULTS_BODY := --lbm body=ib --lbm wall=no_slip --lbm coupling_intervals=1
+RESULTS_FINER_DIRECTIONS ?= 60,150
 # pytest worker processes: the suite's time is mostly Taichi compiling kernels, one core per process
 TEST_WORKERS ?= 2
 
@@ -62,10 +64,14 @@ results: setup
 	$(PY) -m transfer.compare --pretrained policies/pretrained_calib_rand \
 		--finetuned policies/finetuned_calib_rand_refined_ib --directions $(RESULTS_DIRECTIONS) \
 		--trials $(RESULTS_TRIALS) --out $(RESULTS)/protocol_calib_rand --overwrite
+	for arm in plain calib_rand; do $(PY) -m transfer.evaluate --sim lbm --resolution refined2 $(RESULTS_BODY) \
+		--controller baseline policies/pretrained_$$arm/model.zip policies/finetuned_$${arm}_refined_ib/model.zip \
+		--directions $(RESULTS_FINER_DIRECTIONS) --trials 1 --out $(RESULTS)/finer_$$arm --overwrite || exit 1; done
 	$(PY) -m transfer.flow_figure --controller policies/finetuned_plain_refined_ib/model.zip --direction 45 \
-		$(RESULTS_FLOW_LBM) --out docs/figures/results_fig6_45deg.png --overwrite
+		--resolution refined $(RESULTS_BODY) --out docs/figures/results_fig6_45deg.png --overwrite
 	$(PY) -m transfer.results_page --arm plain=$(RESULTS)/protocol_plain \
-		--arm "calibrated + randomized=$(RESULTS)/protocol_calib_rand" --flow docs/figures/results_fig6_45deg.png \
+		--arm "calibrated + randomized=$(RESULTS)/protocol_calib_rand" --finer plain=$(RESULTS)/finer_plain \
+		--finer "calibrated + randomized=$(RESULTS)/finer_calib_rand" --flow docs/figures/results_fig6_45deg.png \
 		--out docs/results.md
 
 test: setup

@@ -84,6 +84,27 @@ def test_the_page_carries_the_comparisons_numbers(tmp_path):
     assert "max acc. along goal at 60° 3.0 BL/s², direction error 0.5–4.0°" in md
 
 
+def test_the_finer_lbm_stands_beside_the_lbm_rows(tmp_path):
+    """A transfer.evaluate folder of the arm's controllers in a finer LBM: its numbers beside the arm's."""
+    tuned = tmp_path / "tuned"
+    arm = write_compare(tmp_path / "a", runs=(tmp_path / "pre", tuned))
+    finer = tmp_path / "finer"
+    finer.mkdir()
+    controllers = {"baseline": {"displacement_bl": 1.25}, "tuned/model": {"displacement_bl": 3.5}}
+    doc = {"protocol": {"sim": "lbm", "fidelity": {"sim": "lbm", "resolution": "refined2"}, "trials": 1,
+                        "wall_s": 600.0,
+                        "controllers": {"baseline": "baseline", "tuned/model": str(tuned / "model.zip")}},
+           "controllers": {name: {"60": {"aggregate": {k: {"mean": values.get(k, 1.0)} for k in METRIC_KEYS}}}
+                           for name, values in controllers.items()}}
+    (finer / "metrics.json").write_text(json.dumps(doc))
+    out = tmp_path / "page.md"
+    assert main(["--arm", f"A={arm}", "--finer", f"A={finer}", "--out", str(out)]) == 0
+    rows = {(row[1], row[2]): row[3:] for row in rows_after(out.read_text(), "## Resolution error bar")}
+    assert rows["fine-tuned", "60°"] == ["4.0 → 1.0 (-3.0)", "3.00 → 3.50 (+0.50)", "3.00 → 1.00 (-2.00)"]
+    assert rows["baseline", "60°"][1] == "1.00 → 1.25 (+0.25)"
+    assert main(["--arm", f"A={arm}", "--finer", f"B={finer}", "--out", str(out)]) == 2  # no arm B
+
+
 def test_a_protocol_without_the_papers_directions_says_so(tmp_path):
     arm = write_compare(tmp_path / "a", [60.0, 150.0])
     out = tmp_path / "page.md"

@@ -20,6 +20,7 @@ from __future__ import annotations
 import argparse
 import datetime
 import sys
+import time
 from pathlib import Path
 
 from fidelity.body import BODY_LENGTH
@@ -92,7 +93,7 @@ def main(argv: list[str] | None = None) -> int:
         return fail(exc)
     names = unique_names([c.name for c in controllers])
 
-    results = []
+    results, started = [], time.perf_counter()
     for name, controller in zip(names, controllers, strict=True):
         results += run_protocol(env, controller, name, directions, args.trials, args.seed)
         print(f"{name}: {len(directions)} directions x {args.trials} trials done", flush=True)
@@ -103,7 +104,7 @@ def main(argv: list[str] | None = None) -> int:
         "trials": args.trials, "seed": args.seed, "heading_jitter_deg": HEADING_JITTER_DEG,
         "steady_window_s": STEADY_WINDOW_S, "body_length_m": BODY_LENGTH,
         "control_dt_s": env.unwrapped.physics.control_dt, "controllers": dict(zip(names, specs, strict=True)),
-        "definitions": "docs/evaluation.md",
+        "definitions": "docs/evaluation.md", "wall_s": time.perf_counter() - started,
     }
     env.close()
 

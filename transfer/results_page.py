@@ -163,8 +163,12 @@ def ratio_table(arms: list[Arm]) -> list[str]:
     title = ["## Ours ÷ baseline, beside the paper's Table III", ""]
     missing = [d for d in PAPER_DIRECTIONS if d not in arms[0].doc["protocol"]["directions_deg"]]
     if missing:
-        return [*title, f"Not computed: the protocol lacks the paper's directions {missing} (run the "
-                "comparisons with --directions 15:165:15).", ""]
+        return [
+            *title,
+            f"Not computed: the protocol lacks the paper's directions {missing} (run the "
+            "comparisons with --directions 15:165:15).",
+            "",
+        ]
     cols = [(arm, sim, ctl) for arm in arms for sim, ctl in ROWS if ctl != "baseline" and arm.has(sim, ctl)]
     lines = [
         *title,
@@ -224,37 +228,127 @@ def _at(arm: Arm, sim: str, ctl: str, key: str, direction: float) -> str:
     return f"{arm.values(sim, ctl, key, [direction])[0]:.1f}"
 
 
+RESOLUTION_KEYS = (
+    ("direction_error_deg", "direction error [deg]", 1),
+    ("displacement_bl", "displacement [BL]", 2),
+    ("max_forward_speed_bl_s", "max forward speed [BL/s]", 2),
+)
+
+
+@dataclass(frozen=True)
+class Finer:
+    """An arm's controllers evaluated in a finer LBM (a `transfer.evaluate` folder): the resolution error
+    bar of its LBM rows."""
+
+    label: str
+    doc: dict
+
+    @classmethod
+    def read(cls, spec: str) -> Finer:
+        label, sep, folder = spec.partition("=")
+        path = Path(folder) / "metrics.json"
+        if not sep or not path.is_file():
+            raise UsageError(
+                f"--finer {spec!r}: use LABEL=DIR, DIR a transfer.evaluate output folder with a "
+                "metrics.json (run python -m transfer.evaluate --sim lbm ... --out DIR first)"
+            )
+        doc = json.loads(path.read_text())
+        if doc.get("protocol", {}).get("sim") != "lbm":
+            raise UsageError(
+                f"--finer {spec!r}: {path} is not an LBM evaluation (transfer.evaluate --sim lbm)"
+            )
+        return cls(label, doc)
+
+    def roles(self, arm: Arm) -> dict[str, str]:
+        """{its controller name: the arm's row label}: the baseline, and each of the arm's runs by folder."""
+        folders = {
+            Path(r["folder"]).resolve(): {"pretrained": "pretrained", "finetuned": "fine-tuned"}[r["role"]]
+            for r in arm.doc["runs"]
+            if r["role"] in ("pretrained", "finetuned")
+        }
+        out = {}
+        for name, spec in self.doc["protocol"]["controllers"].items():
+            if spec == "baseline":
+                out[name] = "baseline"
+            elif Path(spec).parent.resolve() in folders:
+                out[name] = folders[Path(spec).parent.resolve()]
+        return out
+
+
+def resolution_table(arms: list[Arm], finer: list[Finer]) -> list[str]:
+    """The arms' LBM numbers beside the same controllers' in a finer LBM (the resolution error bar)."""
+    if not finer:
+        return []
+    by_label = {a.label: a for a in arms}
+    coarse = json.dumps(arms[0].doc["fidelities"]["lbm"]["options"])
+    lines = [
+        "## Resolution error bar",
+        "",
+        f"The LBM rows above (`{coarse}`, mean of the trials) against the same controllers in a finer LBM "
+        "(`transfer.evaluate`, its options and trials below); change = finer − coarse.",
+        "",
+        "| arm | controller | direction | " + " | ".join(label for _, label, _ in RESOLUTION_KEYS) + " |",
+        "|---|---|---:|" + "---:|" * len(RESOLUTION_KEYS),
+    ]
+    for f in finer:
+        arm = by_label[f.label]
+        for name, role in f.roles(arm).items():
+            for direction, entry in f.doc["controllers"][name].items():
+                cells = []
+                for key, _, digits in RESOLUTION_KEYS:
+                    fine = entry["aggregate"][key]["mean"]
+                    base = arm.values("lbm", role, key, [float(direction)])[0]
+                    cells.append(f"{base:.{digits}f} → {fine:.{digits}f} ({fine - base:+.{digits}f})")
+                lines.append(f"| {arm.label} | {role} | {float(direction):g}° | " + " | ".join(cells) + " |")
+        p = f.doc["protocol"]
+        lines.append(
+            f"| {arm.label} | finer LBM: `{json.dumps(p['fidelity'])}`, {p['trials']} trial(s), "
+            f"{p.get('wall_s', 0) / 60:.0f} min | | | | |"
+        )
+    return [*lines, ""]
+
+
 def against_paper(arms: list[Arm]) -> list[str]:
     """The paper's headline numbers beside ours, per arm (the range over the protocol's directions)."""
     ours, theirs = PAPER_TABLE3["stage1_max_speed_bl_s"]
     acc_ours, acc_theirs = (v[PAPER_DIRECTIONS.index(60)] for v in PAPER_TABLE3["max_accel_goal_bl_s2"])
-    lines = ["## Against the paper", "",
-             "The paper's policy, trained in its CFD: Stage I max speed "
-             f"{min(ours):.1f}–{max(ours):.1f} BL/s (its baseline {min(theirs):.1f}–{max(theirs):.1f}), "
-             f"max acceleration along the goal {acc_ours:.1f} BL/s² at 60° (baseline {acc_theirs:.1f}), peak "
-             "forward speed ≈ 1.5 BL/s, direction error within ≈ 20° at every direction (its text). Here "
-             "(ranges over the directions):",
-             ""]
+    lines = [
+        "## Against the paper",
+        "",
+        "The paper's policy, trained in its CFD: Stage I max speed "
+        f"{min(ours):.1f}–{max(ours):.1f} BL/s (its baseline {min(theirs):.1f}–{max(theirs):.1f}), "
+        f"max acceleration along the goal {acc_ours:.1f} BL/s² at 60° (baseline {acc_theirs:.1f}), peak "
+        "forward speed ≈ 1.5 BL/s, direction error within ≈ 20° at every direction (its text). Here "
+        "(ranges over the directions):",
+        "",
+    ]
     has_60 = 60.0 in arms[0].doc["protocol"]["directions_deg"]
     for arm in arms:
         for sim, ctl in ROWS:
             if not arm.has(sim, ctl):
                 continue
-            accel = (f", max acc. along goal at 60° {_at(arm, sim, ctl, 'max_accel_goal_bl_s2', 60.0)} BL/s²"
-                     if has_60 else "")
+            accel = (
+                f", max acc. along goal at 60° {_at(arm, sim, ctl, 'max_accel_goal_bl_s2', 60.0)} BL/s²"
+                if has_60
+                else ""
+            )
             errors = arm.values(sim, ctl, "direction_error_deg")
-            lines.append(f"- {arm.label}, {ROW_LABELS[sim, ctl]}: Stage I max speed "
-                         f"{_span(arm, sim, ctl, 'stage1_max_speed_bl_s')} BL/s, peak forward speed "
-                         f"{_span(arm, sim, ctl, 'max_forward_speed_bl_s')} BL/s{accel}, direction error "
-                         f"{errors.min():.1f}–{errors.max():.1f}° (mean-velocity direction error "
-                         f"{np.mean(arm.values(sim, ctl, 'mean_velocity_direction_error_deg')):.1f}° mean)")
+            lines.append(
+                f"- {arm.label}, {ROW_LABELS[sim, ctl]}: Stage I max speed "
+                f"{_span(arm, sim, ctl, 'stage1_max_speed_bl_s')} BL/s, peak forward speed "
+                f"{_span(arm, sim, ctl, 'max_forward_speed_bl_s')} BL/s{accel}, direction error "
+                f"{errors.min():.1f}–{errors.max():.1f}° (mean-velocity direction error "
+                f"{np.mean(arm.values(sim, ctl, 'mean_velocity_direction_error_deg')):.1f}° mean)"
+            )
         lines.append("")
-    return [*lines,
-            "Why ours are slower: MuJoCo's inertia fluid model has no added-mass reaction, the push a "
-            "C-start swims on; the LBM at the shipped policies' resolution is not converged, and its C-start "
-            "swims further at every refinement measured (docs/validation.md, docs/lbm.md), so a converged "
-            "fluid would likely give more; the servo (Eq. 7, ±300°/s) caps the bend rate in both.",
-            ""]
+    return [
+        *lines,
+        "Why ours are slower: MuJoCo's inertia fluid model has no added-mass reaction, the push a "
+        "C-start swims on; the LBM at the shipped policies' resolution is not converged, and its C-start "
+        "swims further at every refinement measured (docs/validation.md, docs/lbm.md), so a converged "
+        "fluid would likely give more; the servo (Eq. 7, ±300°/s) caps the bend rate in both.",
+        "",
+    ]
 
 
 def compute(arms: list[Arm]) -> list[str]:
@@ -295,15 +389,16 @@ def _relative(path: Path, page: Path) -> str:
     return Path(os.path.relpath(path.resolve(), page.resolve().parent)).as_posix()
 
 
-def page(arms: list[Arm], flow: Path | None, out: Path, command: str) -> str:
+def page(arms: list[Arm], flow: Path | None, out: Path, command: str, finer: list[Finer] = ()) -> str:
     return "\n".join(
         [
             *header(arms, command, out),
             *summary_table(arms),
             *ratio_table(arms),
             *wins_table(arms),
-        *against_paper(arms),
-        *compute(arms),
+            *resolution_table(arms, list(finer)),
+            *against_paper(arms),
+            *compute(arms),
             *figures(arms, flow, out),
         ]
     )
@@ -323,6 +418,13 @@ def main(argv: list[str] | None = None) -> int:
         metavar="LABEL=DIR",
         help="an arm's label and its transfer.compare output folder (repeat per arm)",
     )
+    ap.add_argument(
+        "--finer",
+        action="append",
+        default=[],
+        metavar="LABEL=DIR",
+        help="an arm's controllers in a finer LBM (a transfer.evaluate folder; repeat per arm)",
+    )
     ap.add_argument("--flow", type=Path, help="the flow figure (transfer.flow_figure) to show")
     ap.add_argument(
         "--out", type=Path, default=Path("docs/results.md"), help="the page (default docs/results.md)"
@@ -330,6 +432,10 @@ def main(argv: list[str] | None = None) -> int:
     args = ap.parse_args(argv)
     try:
         arms = [Arm.read(spec) for spec in args.arm]
+        finer = [Finer.read(spec) for spec in args.finer]
+        unknown = {f.label for f in finer} - {a.label for a in arms}
+        if unknown:
+            raise UsageError(f"--finer {sorted(unknown)}: no --arm of that label")
         if len({json.dumps(a.doc["protocol"], sort_keys=True) for a in arms}) > 1:
             raise UsageError("the arms ran different protocols (directions, trials or seed); run them alike")
         if args.flow is not None and not args.flow.is_file():
@@ -337,7 +443,7 @@ def main(argv: list[str] | None = None) -> int:
     except UsageError as exc:
         return fail(exc)
     command = shlex.join(["python", "-m", "transfer.results_page", *argv])
-    args.out.write_text(page(arms, args.flow, args.out, command))
+    args.out.write_text(page(arms, args.flow, args.out, command, finer))
     print(f"wrote {args.out}")
     return 0
 

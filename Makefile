@@ -64,6 +64,11 @@ results: setup
 	$(PY) -m transfer.compare --pretrained policies/pretrained_calib_rand \
 		--finetuned policies/finetuned_calib_rand_refined_ib --directions $(RESULTS_DIRECTIONS) \
 		--trials $(RESULTS_TRIALS) --out $(RESULTS)/protocol_calib_rand --overwrite
+	$(PY) -m transfer.evaluate --controller baseline policies/pretrained_plain/model.zip --directions=-180:180:15 \
+		--trials $(RESULTS_TRIALS) --out $(RESULTS)/circle_plain --overwrite
+	$(PY) -m transfer.evaluate --fluid-config docs/results/calibrate_refined/fluid.yaml --controller baseline \
+		policies/pretrained_calib_rand/model.zip --directions=-180:180:15 --trials $(RESULTS_TRIALS) \
+		--out $(RESULTS)/circle_calib_rand --overwrite
 	for arm in plain calib_rand; do $(PY) -m transfer.evaluate --sim lbm --resolution refined2 $(RESULTS_BODY) \
 		--controller baseline policies/pretrained_$$arm/model.zip policies/finetuned_$${arm}_refined_ib/model.zip \
 		--directions $(RESULTS_FINER_DIRECTIONS) --trials 1 --out $(RESULTS)/finer_$$arm --overwrite || exit 1; done
@@ -71,7 +76,8 @@ results: setup
 		--resolution refined $(RESULTS_BODY) --out docs/figures/results_fig6_45deg.png --overwrite
 	$(PY) -m transfer.results_page --arm plain=$(RESULTS)/protocol_plain \
 		--arm "calibrated + randomized=$(RESULTS)/protocol_calib_rand" --finer plain=$(RESULTS)/finer_plain \
-		--finer "calibrated + randomized=$(RESULTS)/finer_calib_rand" --flow docs/figures/results_fig6_45deg.png \
+		--finer "calibrated + randomized=$(RESULTS)/finer_calib_rand" --circle plain=$(RESULTS)/circle_plain \
+		--circle "calibrated + randomized=$(RESULTS)/circle_calib_rand" --flow docs/figures/results_fig6_45deg.png \
 		--out docs/results.md
 
 test: setup

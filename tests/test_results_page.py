@@ -105,6 +105,22 @@ def test_the_finer_lbm_stands_beside_the_lbm_rows(tmp_path):
     assert main(["--arm", f"A={arm}", "--finer", f"B={finer}", "--out", str(out)]) == 2  # no arm B
 
 
+def test_the_full_circle_table(tmp_path):
+    """A full-circle evaluation: per controller the mean and worst direction error over its directions."""
+    arm, circle = write_compare(tmp_path / "a"), tmp_path / "circle"
+    circle.mkdir()
+    errors = {"-90": 10.0, "0": 4.0, "90": 16.0}
+    doc = {"protocol": {"sim": "mujoco"}, "controllers": {"baseline": {
+        d: {"aggregate": {k: {"mean": errors[d] if k == "direction_error_deg" else 0.5} for k in METRIC_KEYS}}
+        for d in errors}}}
+    (circle / "metrics.json").write_text(json.dumps(doc))
+    out = tmp_path / "page.md"
+    assert main(["--arm", f"A={arm}", "--circle", f"A={circle}", "--out", str(out)]) == 0
+    rows = rows_after(out.read_text(), "## The full circle")
+    assert rows == [["A", "baseline", "3", "10.0", "16.0", "0.5", "0.50"]]
+    assert main(["--arm", f"A={arm}", "--circle", str(circle), "--out", str(out)]) == 2  # no LABEL=
+
+
 def test_a_protocol_without_the_papers_directions_says_so(tmp_path):
     arm = write_compare(tmp_path / "a", [60.0, 150.0])
     out = tmp_path / "page.md"

@@ -235,6 +235,18 @@ RESOLUTION_KEYS = (
 )
 
 
+def read_evaluation(spec: str, flag: str) -> tuple[str, Path, dict]:
+    """`LABEL=DIR` of a transfer.evaluate output folder -> (label, folder, its metrics.json)."""
+    label, sep, folder = spec.partition("=")
+    path = Path(folder) / "metrics.json"
+    if not sep or not path.is_file():
+        raise UsageError(
+            f"{flag} {spec!r}: use LABEL=DIR, DIR a transfer.evaluate output folder with a metrics.json "
+            f"(run python -m transfer.evaluate ... --out DIR first)"
+        )
+    return label, Path(folder), json.loads(path.read_text())
+
+
 @dataclass(frozen=True)
 class Finer:
     """An arm's controllers evaluated in a finer LBM (a `transfer.evaluate` folder): the resolution error
@@ -245,17 +257,10 @@ class Finer:
 
     @classmethod
     def read(cls, spec: str) -> Finer:
-        label, sep, folder = spec.partition("=")
-        path = Path(folder) / "metrics.json"
-        if not sep or not path.is_file():
-            raise UsageError(
-                f"--finer {spec!r}: use LABEL=DIR, DIR a transfer.evaluate output folder with a "
-                "metrics.json (run python -m transfer.evaluate --sim lbm ... --out DIR first)"
-            )
-        doc = json.loads(path.read_text())
+        label, folder, doc = read_evaluation(spec, "--finer")
         if doc.get("protocol", {}).get("sim") != "lbm":
             raise UsageError(
-                f"--finer {spec!r}: {path} is not an LBM evaluation (transfer.evaluate --sim lbm)"
+                f"--finer {spec!r}: {folder} is not an LBM evaluation (transfer.evaluate --sim lbm)"
             )
         return cls(label, doc)
 
@@ -306,6 +311,39 @@ def resolution_table(arms: list[Arm], finer: list[Finer]) -> list[str]:
             f"{p.get('wall_s', 0) / 60:.0f} min | | | | |"
         )
     return [*lines, ""]
+
+
+def circle_table(circles: list[tuple[str, Path, dict]], page: Path) -> list[str]:
+    """The full-circle evaluations (MuJoCo): per controller the mean and worst steady-state direction error
+    and the mean displacement over every direction."""
+    if not circles:
+        return []
+    lines = [
+        "## The full circle",
+        "",
+        "Every direction of the circle (`transfer.evaluate --directions -180:180:15`), each arm's policy in "
+        "the MuJoCo model it was trained in, beside the baseline there.",
+        "",
+        "| arm | controller | directions | direction error, mean [deg] | worst [deg] | "
+        "mean-velocity direction error [deg] | displacement [BL] |",
+        "|---|---|---:|---:|---:|---:|---:|",
+    ]
+    figures = []
+    for label, folder, doc in circles:
+        for name, per_dir in doc["controllers"].items():
+            means = {
+                key: np.array([e["aggregate"][key]["mean"] for e in per_dir.values()])
+                for key in ("direction_error_deg", "mean_velocity_direction_error_deg", "displacement_bl")
+            }
+            err = means["direction_error_deg"]
+            lines.append(
+                f"| {label} | {name} | {len(err)} | {err.mean():.1f} | {err.max():.1f} | "
+                f"{means['mean_velocity_direction_error_deg'].mean():.1f} | "
+                f"{means['displacement_bl'].mean():.2f} |"
+            )
+        if (folder / "fig5_directions.png").is_file():
+            figures.append(f"![{label}: the full circle]({_relative(folder / 'fig5_directions.png', page)})")
+    return [*lines, "", *figures, ""]
 
 
 def against_paper(arms: list[Arm]) -> list[str]:
@@ -389,7 +427,14 @@ def _relative(path: Path, page: Path) -> str:
     return Path(os.path.relpath(path.resolve(), page.resolve().parent)).as_posix()
 
 
-def page(arms: list[Arm], flow: Path | None, out: Path, command: str, finer: list[Finer] = ()) -> str:
+def page(
+    arms: list[Arm],
+    flow: Path | None,
+    out: Path,
+    command: str,
+    finer: list[Finer] = (),
+    circles: list[tuple[str, Path, dict]] = (),
+) -> str:
     return "\n".join(
         [
             *header(arms, command, out),
@@ -397,6 +442,7 @@ def page(arms: list[Arm], flow: Path | None, out: Path, command: str, finer: lis
             *ratio_table(arms),
             *wins_table(arms),
             *resolution_table(arms, list(finer)),
+            *circle_table(list(circles), out),
             *against_paper(arms),
             *compute(arms),
             *figures(arms, flow, out),
@@ -425,6 +471,13 @@ def main(argv: list[str] | None = None) -> int:
         metavar="LABEL=DIR",
         help="an arm's controllers in a finer LBM (a transfer.evaluate folder; repeat per arm)",
     )
+    ap.add_argument(
+        "--circle",
+        action="append",
+        default=[],
+        metavar="LABEL=DIR",
+        help="a full-circle evaluation (a transfer.evaluate folder; repeat per arm)",
+    )
     ap.add_argument("--flow", type=Path, help="the flow figure (transfer.flow_figure) to show")
     ap.add_argument(
         "--out", type=Path, default=Path("docs/results.md"), help="the page (default docs/results.md)"
@@ -433,6 +486,7 @@ def main(argv: list[str] | None = None) -> int:
     try:
         arms = [Arm.read(spec) for spec in args.arm]
         finer = [Finer.read(spec) for spec in args.finer]
+        circles = [read_evaluation(spec, "--circle") for spec in args.circle]
         unknown = {f.label for f in finer} - {a.label for a in arms}
         if unknown:
             raise UsageError(f"--finer {sorted(unknown)}: no --arm of that label")
@@ -443,7 +497,7 @@ def main(argv: list[str] | None = None) -> int:
     except UsageError as exc:
         return fail(exc)
     command = shlex.join(["python", "-m", "transfer.results_page", *argv])
-    args.out.write_text(page(arms, args.flow, args.out, command, finer))
+    args.out.write_text(page(arms, args.flow, args.out, command, finer, circles))
     print(f"wrote {args.out}")
     return 0
 

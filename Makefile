@@ -69,6 +69,8 @@ results: setup
 	$(PY) -m transfer.evaluate --fluid-config docs/results/calibrate_refined/fluid.yaml --controller baseline \
 		policies/pretrained_calib_rand/model.zip --directions=-180:180:15 --trials $(RESULTS_TRIALS) \
 		--out $(RESULTS)/circle_calib_rand --overwrite
+	$(PY) -m transfer.bang_bang --out $(RESULTS)/bang_bang_mujoco --overwrite
+	$(PY) -m transfer.bang_bang --sim lbm --resolution refined $(RESULTS_BODY) --out $(RESULTS)/bang_bang_lbm --overwrite
 	for arm in plain calib_rand; do $(PY) -m transfer.evaluate --sim lbm --resolution refined2 $(RESULTS_BODY) \
 		--controller baseline policies/pretrained_$$arm/model.zip policies/finetuned_$${arm}_refined_ib/model.zip \
 		--directions $(RESULTS_FINER_DIRECTIONS) --trials 1 --out $(RESULTS)/finer_$$arm --overwrite || exit 1; done
@@ -77,7 +79,8 @@ results: setup
 	$(PY) -m transfer.results_page --arm plain=$(RESULTS)/protocol_plain \
 		--arm "calibrated + randomized=$(RESULTS)/protocol_calib_rand" --finer plain=$(RESULTS)/finer_plain \
 		--finer "calibrated + randomized=$(RESULTS)/finer_calib_rand" --circle plain=$(RESULTS)/circle_plain \
-		--circle "calibrated + randomized=$(RESULTS)/circle_calib_rand" --flow docs/figures/results_fig6_45deg.png \
+		--circle "calibrated + randomized=$(RESULTS)/circle_calib_rand" --bang-bang MuJoCo=$(RESULTS)/bang_bang_mujoco \
+		--bang-bang "LBM refined=$(RESULTS)/bang_bang_lbm" --flow docs/figures/results_fig6_45deg.png \
 		--out docs/results.md
 
 test: setup

@@ -121,6 +121,21 @@ def test_the_full_circle_table(tmp_path):
     assert main(["--arm", f"A={arm}", "--circle", str(circle), "--out", str(out)]) == 2  # no LABEL=
 
 
+def test_the_bang_bang_reference(tmp_path):
+    arm, strokes = write_compare(tmp_path / "a"), tmp_path / "bb"
+    strokes.mkdir()
+    values = {"max_speed_bl_s": 0.84, "max_forward_speed_bl_s": 0.8, "max_accel_bl_s2": 12.0,
+              "max_yaw_rate_deg_s": 765.0}
+    best = {k: {"value": v, "switch_s": 0.2} for k, v in values.items()}
+    (strokes / "bang_bang.json").write_text(json.dumps({"fidelity": {"sim": "mujoco"}, "best": best}))
+    out = tmp_path / "page.md"
+    assert main(["--arm", f"A={arm}", "--bang-bang", f"MuJoCo={strokes}", "--out", str(out)]) == 0
+    row = rows_after(out.read_text(), "## A bang-bang reference")[0]
+    assert row == ['MuJoCo (`{"sim": "mujoco"}`)', "0.84 (0.2 s)", "0.80 (0.2 s)", "12.00 (0.2 s)",
+                   "765.00 (0.2 s)"]
+    assert main(["--arm", f"A={arm}", "--bang-bang", f"MuJoCo={tmp_path}", "--out", str(out)]) == 2
+
+
 def test_a_protocol_without_the_papers_directions_says_so(tmp_path):
     arm = write_compare(tmp_path / "a", [60.0, 150.0])
     out = tmp_path / "page.md"

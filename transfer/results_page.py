@@ -346,6 +346,48 @@ def circle_table(circles: list[tuple[str, Path, dict]], page: Path) -> list[str]
     return [*lines, "", *figures, ""]
 
 
+BANG_BANG_KEYS = (
+    ("max_speed_bl_s", "max CoM speed [BL/s]"),
+    ("max_forward_speed_bl_s", "max forward speed [BL/s]"),
+    ("max_accel_bl_s2", "max CoM acceleration [BL/s²]"),
+    ("max_yaw_rate_deg_s", "max yaw rate [deg/s]"),
+)
+
+
+def bang_bang_table(strokes: list[tuple[str, dict]]) -> list[str]:
+    """transfer.bang_bang's best strokes per fidelity: what the servo's fastest open-loop C-start reaches."""
+    if not strokes:
+        return []
+    lines = [
+        "## A bang-bang reference",
+        "",
+        "Every joint to +60° from rest, then to −60° from a switch time on, the servo slewing at its 300°/s "
+        "(`transfer.bang_bang`, switch times swept): the best of the sweep per quantity (its switch time). "
+        "The policies' Stage I max speed cannot exceed the CoM speed, their acceleration along the goal "
+        "not the CoM acceleration; a reference for this family of strokes, not a bound over every policy.",
+        "",
+        "| fidelity | " + " | ".join(label for _, label in BANG_BANG_KEYS) + " |",
+        "|---|" + "---:|" * len(BANG_BANG_KEYS),
+    ]
+    for label, doc in strokes:
+        cells = [
+            f"{doc['best'][k]['value']:.2f} ({doc['best'][k]['switch_s']:g} s)" for k, _ in BANG_BANG_KEYS
+        ]
+        lines.append(f"| {label} (`{json.dumps(doc['fidelity'])}`) | " + " | ".join(cells) + " |")
+    return [*lines, ""]
+
+
+def read_bang_bang(spec: str) -> tuple[str, dict]:
+    label, sep, folder = spec.partition("=")
+    path = Path(folder) / "bang_bang.json"
+    if not sep or not path.is_file():
+        raise UsageError(
+            f"--bang-bang {spec!r}: use LABEL=DIR, DIR a transfer.bang_bang output folder "
+            "(run python -m transfer.bang_bang --out DIR first)"
+        )
+    return label, json.loads(path.read_text())
+
+
 def against_paper(arms: list[Arm]) -> list[str]:
     """The paper's headline numbers beside ours, per arm (the range over the protocol's directions)."""
     ours, theirs = PAPER_TABLE3["stage1_max_speed_bl_s"]
@@ -434,6 +476,7 @@ def page(
     command: str,
     finer: list[Finer] = (),
     circles: list[tuple[str, Path, dict]] = (),
+    strokes: list[tuple[str, dict]] = (),
 ) -> str:
     return "\n".join(
         [
@@ -444,6 +487,7 @@ def page(
             *resolution_table(arms, list(finer)),
             *circle_table(list(circles), out),
             *against_paper(arms),
+            *bang_bang_table(list(strokes)),
             *compute(arms),
             *figures(arms, flow, out),
         ]
@@ -478,6 +522,13 @@ def main(argv: list[str] | None = None) -> int:
         metavar="LABEL=DIR",
         help="a full-circle evaluation (a transfer.evaluate folder; repeat per arm)",
     )
+    ap.add_argument(
+        "--bang-bang",
+        action="append",
+        default=[],
+        metavar="LABEL=DIR",
+        help="a transfer.bang_bang output folder (repeat per fidelity)",
+    )
     ap.add_argument("--flow", type=Path, help="the flow figure (transfer.flow_figure) to show")
     ap.add_argument(
         "--out", type=Path, default=Path("docs/results.md"), help="the page (default docs/results.md)"
@@ -487,6 +538,7 @@ def main(argv: list[str] | None = None) -> int:
         arms = [Arm.read(spec) for spec in args.arm]
         finer = [Finer.read(spec) for spec in args.finer]
         circles = [read_evaluation(spec, "--circle") for spec in args.circle]
+        strokes = [read_bang_bang(spec) for spec in args.bang_bang]
         unknown = {f.label for f in finer} - {a.label for a in arms}
         if unknown:
             raise UsageError(f"--finer {sorted(unknown)}: no --arm of that label")
@@ -497,7 +549,7 @@ def main(argv: list[str] | None = None) -> int:
     except UsageError as exc:
         return fail(exc)
     command = shlex.join(["python", "-m", "transfer.results_page", *argv])
-    args.out.write_text(page(arms, args.flow, args.out, command, finer, circles))
+    args.out.write_text(page(arms, args.flow, args.out, command, finer, circles, strokes))
     print(f"wrote {args.out}")
     return 0
 

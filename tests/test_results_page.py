@@ -72,6 +72,9 @@ def test_the_page_carries_the_comparisons_numbers(tmp_path):
     assert summary["MuJoCo, baseline"][0] == "1.0" and summary["LBM, pretrained (zero-shot)"][2] == "2.00"
     mean_error = np.mean([fine_tuned_error(d) for d in DIRECTIONS])
     assert summary["LBM, fine-tuned"][0] == f"{mean_error:.1f}"
+    assert ("- A: moved into the LBM zero-shot, the pretrained policy's displacement goes 2.00 → 2.00 BL "
+            "and its direction error 2.0 → 2.0°; fine-tuning in the LBM takes them to 3.00 BL and "
+            f"{mean_error:.1f}° (the baseline in the LBM: 1.00 BL, 1.0°).") in md
     ratios = {row[0]: row[1:] for row in rows_after(md, "## Ours ÷ baseline")}
     ours, theirs = (np.array(v) for v in PAPER_TABLE3["stage1_max_speed_bl_s"])
     assert ratios["Stage I max speed"] == [f"{np.mean(ours / theirs):.2f}", "2.00", "2.00", "3.00"]

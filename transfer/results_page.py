@@ -155,7 +155,37 @@ def summary_table(arms: list[Arm]) -> list[str]:
             if arm.has(sim, ctl):
                 cells = [f"{np.mean(arm.values(sim, ctl, key)):.{digits}f}" for key, _, digits in SUMMARY]
                 lines.append(f"| {arm.label} | {ROW_LABELS[sim, ctl]} | " + " | ".join(cells) + " |")
-    return [*lines, ""]
+    return [*lines, "", *readings(arms), ""]
+
+
+def readings(arms: list[Arm]) -> list[str]:
+    """What the summary says, per arm: the fidelity gap zero-shot and what fine-tuning changed."""
+
+    def mean(arm, sim, ctl, key):
+        return np.mean(arm.values(sim, ctl, key))
+
+    lines = []
+    for arm in arms:
+        if not (arm.has("mujoco", "pretrained") and arm.has("lbm", "pretrained")):
+            continue
+        text = (
+            f"{arm.label}: moved into the LBM zero-shot, the pretrained policy's displacement goes "
+            f"{mean(arm, 'mujoco', 'pretrained', 'displacement_bl'):.2f} → "
+            f"{mean(arm, 'lbm', 'pretrained', 'displacement_bl'):.2f} BL and its direction error "
+            f"{mean(arm, 'mujoco', 'pretrained', 'direction_error_deg'):.1f} → "
+            f"{mean(arm, 'lbm', 'pretrained', 'direction_error_deg'):.1f}°"
+        )
+        if arm.has("lbm", "fine-tuned"):
+            text += (
+                f"; fine-tuning in the LBM takes them to "
+                f"{mean(arm, 'lbm', 'fine-tuned', 'displacement_bl'):.2f} BL and "
+                f"{mean(arm, 'lbm', 'fine-tuned', 'direction_error_deg'):.1f}°"
+            )
+        lines.append(
+            f"- {text} (the baseline in the LBM: {mean(arm, 'lbm', 'baseline', 'displacement_bl'):.2f} BL, "
+            f"{mean(arm, 'lbm', 'baseline', 'direction_error_deg'):.1f}°)."
+        )
+    return lines
 
 
 def ratio_table(arms: list[Arm]) -> list[str]:

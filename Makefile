@@ -70,7 +70,9 @@ results: setup
 		policies/pretrained_calib_rand/model.zip --directions=-180:180:15 --trials $(RESULTS_TRIALS) \
 		--out $(RESULTS)/circle_calib_rand --overwrite
 	$(PY) -m transfer.bang_bang --out $(RESULTS)/bang_bang_mujoco --overwrite
-	$(PY) -m transfer.bang_bang --sim lbm --resolution refined $(RESULTS_BODY) --out $(RESULTS)/bang_bang_lbm --overwrite
+	$(PY) -m transfer.bang_bang --sim lbm --resolution refined --out $(RESULTS)/bang_bang_lbm --overwrite
+	$(PY) -m transfer.bang_bang --sim lbm --resolution refined $(RESULTS_BODY) --out $(RESULTS)/bang_bang_lbm_ib \
+		--overwrite
 	for arm in plain calib_rand; do $(PY) -m transfer.evaluate --sim lbm --resolution refined2 $(RESULTS_BODY) \
 		--controller baseline policies/pretrained_$$arm/model.zip policies/finetuned_$${arm}_refined_ib/model.zip \
 		--directions $(RESULTS_FINER_DIRECTIONS) --trials 1 --out $(RESULTS)/finer_$$arm --overwrite || exit 1; done
@@ -80,7 +82,8 @@ results: setup
 		--arm "calibrated + randomized=$(RESULTS)/protocol_calib_rand" --finer plain=$(RESULTS)/finer_plain \
 		--finer "calibrated + randomized=$(RESULTS)/finer_calib_rand" --circle plain=$(RESULTS)/circle_plain \
 		--circle "calibrated + randomized=$(RESULTS)/circle_calib_rand" --bang-bang MuJoCo=$(RESULTS)/bang_bang_mujoco \
-		--bang-bang "LBM refined=$(RESULTS)/bang_bang_lbm" --flow docs/figures/results_fig6_45deg.png \
+		--bang-bang "LBM refined=$(RESULTS)/bang_bang_lbm" --bang-bang "LBM refined, IB=$(RESULTS)/bang_bang_lbm_ib" \
+		--flow docs/figures/results_fig6_45deg.png \
 		--out docs/results.md
 
 test: setup

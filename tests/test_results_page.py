@@ -29,7 +29,7 @@ def aggregate(controller: str, key: str, direction: float) -> dict:
 def compare_doc(directions, runs=("policies/p", "policies/f")) -> dict:
     roles = {"mujoco": ("baseline", "pretrained"), "lbm": ("baseline", "pretrained", "fine-tuned")}
     return {
-        "runs": [{"role": role, "folder": str(folder)} for role, folder in zip(("pretrained", "finetuned"),
+        "runs": [{"role": role, "folder": str(folder)} for role, folder in zip(("pretrained", "fine-tuned"),
                                                                                runs, strict=True)],
         "fidelities": {"mujoco": {"options": {}}, "lbm": {"options": {"resolution": "refined"}}},
         "protocol": {"directions_deg": directions, "trials": 5, "seed": 0, "heading_jitter_deg": 2.0,

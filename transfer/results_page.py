@@ -296,10 +296,9 @@ class Finer:
 
     def roles(self, arm: Arm) -> dict[str, str]:
         """{its controller name: the arm's row label}: the baseline, and each of the arm's runs by folder."""
+        # a compare run's `role` is its rows' label (pretrained, fine-tuned, scratch)
         folders = {
-            Path(r["folder"]).resolve(): {"pretrained": "pretrained", "finetuned": "fine-tuned"}[r["role"]]
-            for r in arm.doc["runs"]
-            if r["role"] in ("pretrained", "finetuned")
+            Path(r["folder"]).resolve(): r["role"] for r in arm.doc["runs"] if arm.has("lbm", r["role"])
         }
         out = {}
         for name, spec in self.doc["protocol"]["controllers"].items():

@@ -13,7 +13,7 @@ DEMO_LBM ?= cpu
 DEMO_FT_STEPS ?= 1000
 DEMO_FT := $(DEMO)/finetune
 # `make results`: the paper's protocol for the shipped policies (policies/) in both fidelities, Fig. 6 and
-# docs/results.md, no training; RESULTS_TRIALS=1 for a quicker look
+# docs/results.md, no training (about 55 min on 2 cores); RESULTS_TRIALS=1 for a quicker look
 RESULTS_DIRECTIONS ?= 15:165:15
 RESULTS_TRIALS ?= 5
 RESULTS := docs/results

@@ -7,9 +7,9 @@ import numpy as np
 import pytest
 
 from transfer.metrics import METRIC_KEYS
-from transfer.results_page import PAPER_DIRECTIONS, PAPER_TABLE3, main
+from transfer.results_page import PAPER_TABLE3, TABLE3_DIRECTIONS, main
 
-DIRECTIONS = [float(d) for d in PAPER_DIRECTIONS]
+DIRECTIONS = [float(d) for d in TABLE3_DIRECTIONS]
 # every metric: baseline 1, pretrained 2, fine-tuned 3 in every direction, except the fine-tuned direction
 # error, 0.5 (better than the baseline's 1) at 30 and 45 deg and 4 elsewhere
 LEVEL = {"baseline": 1.0, "pretrained": 2.0, "fine-tuned": 3.0}

@@ -1,14 +1,18 @@
-"""docs/results.md from `transfer.compare` runs, one per arm: every number on the page comes from them.
+"""docs/results.md from the evaluations `make results` runs: every number on the page comes from them.
 
     python -m transfer.results_page --arm plain=docs/results/protocol_plain \\
-        --arm "calibrated + randomized"=docs/results/protocol_calib_rand \\
+        --arm "calibrated + randomized=docs/results/protocol_calib_rand" \\
+        [--finer LABEL=DIR ...] [--circle LABEL=DIR ...] [--bang-bang LABEL=DIR ...]
         [--flow docs/figures/results_fig6_45deg.png] [--out docs/results.md]
 
-`make results` runs the comparisons from the shipped policies (policies/), the flow figure, then this. The
-page: what ran and what it cost, the summary per arm and fidelity (means over the directions), ours ÷
-baseline beside the paper's Table III ratios, the directions where the fine-tuned policy beats the baseline
-in the LBM, and the figures (paths relative to the page). Pooled means of the compare report
-(`pooled` in its metrics.json); definitions in docs/evaluation.md.
+Inputs: per arm a `transfer.compare` folder (--arm: the protocol in both fidelities), optionally the same
+controllers in a finer LBM (--finer: a `transfer.evaluate --sim lbm` folder, the resolution error bar), a
+full-circle evaluation (--circle: `transfer.evaluate`), and per fidelity a `transfer.bang_bang` folder
+(--bang-bang). The page: what ran, the summary per arm and fidelity (means over the directions) and what
+it says, ours ÷ baseline beside the paper's Table III ratios, the directions where the fine-tuned policy
+beats the baseline in the LBM, the resolution error bar, the full circle, the paper's headline numbers
+beside ours, the bang-bang reference, the compute, and the figures (paths relative to the page). Pooled
+means of the compare reports (`pooled` in their metrics.json); definitions in docs/evaluation.md.
 """
 
 from __future__ import annotations
@@ -26,8 +30,8 @@ import yaml
 
 from transfer.cli import UsageError, fail
 
-# the paper's Table III (ours / Su et al.'s baseline), its directions: mean ± SEM, 5 trials
-PAPER_DIRECTIONS = (30, 45, 60, 90, 120, 135, 150)
+# the paper's Table III (ours / Su et al.'s baseline) at its seven directions: means of 5 trials
+TABLE3_DIRECTIONS = (30, 45, 60, 90, 120, 135, 150)
 PAPER_TABLE3 = {
     "max_angular_velocity_deg_s": (
         (707.5, 765.1, 691.0, 665.1, 771.5, 525.3, 681.2),
@@ -108,8 +112,8 @@ class Arm:
 
     def ratio(self, sim: str, controller: str, key: str) -> float:
         """Mean over the paper's directions of ours ÷ baseline (per-direction means), as the paper's."""
-        ours = self.values(sim, controller, key, PAPER_DIRECTIONS)
-        return float(np.mean(ours / self.values(sim, "baseline", key, PAPER_DIRECTIONS)))
+        ours = self.values(sim, controller, key, TABLE3_DIRECTIONS)
+        return float(np.mean(ours / self.values(sim, "baseline", key, TABLE3_DIRECTIONS)))
 
 
 def paper_ratio(key: str) -> float:
@@ -189,9 +193,9 @@ def readings(arms: list[Arm]) -> list[str]:
 
 
 def ratio_table(arms: list[Arm]) -> list[str]:
-    dirs = ", ".join(f"{d}°" for d in PAPER_DIRECTIONS)
+    dirs = ", ".join(f"{d}°" for d in TABLE3_DIRECTIONS)
     title = ["## Ours ÷ baseline, beside the paper's Table III", ""]
-    missing = [d for d in PAPER_DIRECTIONS if d not in arms[0].doc["protocol"]["directions_deg"]]
+    missing = [d for d in TABLE3_DIRECTIONS if d not in arms[0].doc["protocol"]["directions_deg"]]
     if missing:
         return [
             *title,
@@ -420,7 +424,7 @@ def read_bang_bang(spec: str) -> tuple[str, dict]:
 def against_paper(arms: list[Arm]) -> list[str]:
     """The paper's headline numbers beside ours, per arm (the range over the protocol's directions)."""
     ours, theirs = PAPER_TABLE3["stage1_max_speed_bl_s"]
-    acc_ours, acc_theirs = (v[PAPER_DIRECTIONS.index(60)] for v in PAPER_TABLE3["max_accel_goal_bl_s2"])
+    acc_ours, acc_theirs = (v[TABLE3_DIRECTIONS.index(60)] for v in PAPER_TABLE3["max_accel_goal_bl_s2"])
     lines = [
         "## Against the paper",
         "",

@@ -12,6 +12,7 @@ import gymnasium as gym
 import numpy as np
 import pytest
 import yaml
+from markdown_tables import table_after
 
 import training  # noqa: F401 - registers the env
 from training import pretrain
@@ -133,19 +134,6 @@ def report(runs, tmp_path_factory):
     assert rc == 0
     return {"out": out, "printed": printed.getvalue(), "md": (out / "report.md").read_text(),
             "doc": json.loads((out / "metrics.json").read_text())}
-
-
-def table_after(md, heading):
-    """Rows (lists of cells) of the first Markdown table after the line starting with `heading`."""
-    lines = md.splitlines()
-    start = next(i for i, line in enumerate(lines) if line.startswith(heading))
-    rows = []
-    for line in lines[start + 1:]:
-        if line.startswith("|"):
-            rows.append([c.strip() for c in line.strip("|").split("|")])
-        elif rows:
-            break
-    return rows[2:]  # without the header and the alignment row
 
 
 def labelled(rows):

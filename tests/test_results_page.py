@@ -5,6 +5,7 @@ import json
 
 import numpy as np
 import pytest
+from markdown_tables import table_after
 
 from transfer.metrics import METRIC_KEYS
 from transfer.results_page import PAPER_TABLE3, TABLE3_DIRECTIONS, main
@@ -47,18 +48,6 @@ def write_compare(folder, directions=DIRECTIONS, runs=("policies/p", "policies/f
     return folder
 
 
-def rows_after(md: str, heading: str) -> list[list[str]]:
-    lines = md.splitlines()
-    start = next(i for i, line in enumerate(lines) if line.startswith(heading))
-    rows = []
-    for line in lines[start + 1:]:
-        if line.startswith("|"):
-            rows.append([c.strip() for c in line.strip("|").split("|")])
-        elif rows:
-            break
-    return rows[2:]
-
-
 def test_the_page_carries_the_comparisons_numbers(tmp_path):
     policy = tmp_path / "policy"  # a shipped policy's provenance: its training compute
     policy.mkdir()
@@ -68,17 +57,17 @@ def test_the_page_carries_the_comparisons_numbers(tmp_path):
     assert main(["--arm", f"A={arm}", "--out", str(out)]) == 0
     md = out.read_text()
     assert "evaluation wall time 10 min in all" in md and "`{\"resolution\": \"refined\"}`" in md
-    summary = {row[1]: row[2:] for row in rows_after(md, "## Summary")}
+    summary = {row[1]: row[2:] for row in table_after(md, "## Summary")}
     assert summary["MuJoCo, baseline"][0] == "1.0" and summary["LBM, pretrained (zero-shot)"][2] == "2.00"
     mean_error = np.mean([fine_tuned_error(d) for d in DIRECTIONS])
     assert summary["LBM, fine-tuned"][0] == f"{mean_error:.1f}"
     assert ("- A: moved into the LBM zero-shot, the pretrained policy's displacement goes 2.00 → 2.00 BL "
             "and its direction error 2.0 → 2.0°; fine-tuning in the LBM takes them to 3.00 BL and "
             f"{mean_error:.1f}° (the baseline in the LBM: 1.00 BL, 1.0°).") in md
-    ratios = {row[0]: row[1:] for row in rows_after(md, "## Ours ÷ baseline")}
+    ratios = {row[0]: row[1:] for row in table_after(md, "## Ours ÷ baseline")}
     ours, theirs = (np.array(v) for v in PAPER_TABLE3["stage1_max_speed_bl_s"])
-    assert ratios["Stage I max speed"] == [f"{np.mean(ours / theirs):.2f}", "2.00", "2.00", "3.00"]
-    wins = rows_after(md, "## Fine-tuned against the baseline")
+    assert ratios["Stage I max speed [BL/s]"] == [f"{np.mean(ours / theirs):.2f}", "2.00", "2.00", "3.00"]
+    wins = table_after(md, "## Fine-tuned against the baseline")
     assert wins[0] == ["30°", "**0.5 / 1.0**", "**3.00 / 1.00**"] and wins[2][1] == "4.0 / 1.0"
     assert "A: direction error in 2, displacement in 7 of 7 directions" in md
     assert "](results/protocol_a/fig5_directions_lbm.png)" in md  # relative to the page
@@ -102,7 +91,7 @@ def test_the_finer_lbm_stands_beside_the_lbm_rows(tmp_path):
     (finer / "metrics.json").write_text(json.dumps(doc))
     out = tmp_path / "page.md"
     assert main(["--arm", f"A={arm}", "--finer", f"A={finer}", "--out", str(out)]) == 0
-    rows = {(row[1], row[2]): row[3:] for row in rows_after(out.read_text(), "## Resolution error bar")}
+    rows = {(row[1], row[2]): row[3:] for row in table_after(out.read_text(), "## Resolution error bar")}
     assert rows["fine-tuned", "60°"] == ["4.0 → 1.0 (-3.0)", "3.00 → 3.50 (+0.50)", "3.00 → 1.00 (-2.00)"]
     assert rows["baseline", "60°"][1] == "1.00 → 1.25 (+0.25)"
     assert main(["--arm", f"A={arm}", "--finer", f"B={finer}", "--out", str(out)]) == 2  # no arm B
@@ -119,7 +108,7 @@ def test_the_full_circle_table(tmp_path):
     (circle / "metrics.json").write_text(json.dumps(doc))
     out = tmp_path / "page.md"
     assert main(["--arm", f"A={arm}", "--circle", f"A={circle}", "--out", str(out)]) == 0
-    rows = rows_after(out.read_text(), "## The full circle")
+    rows = table_after(out.read_text(), "## The full circle")
     assert rows == [["A", "baseline", "3", "10.0", "16.0", "0.5", "0.50"]]
     assert main(["--arm", f"A={arm}", "--circle", str(circle), "--out", str(out)]) == 2  # no LABEL=
 
@@ -133,7 +122,7 @@ def test_the_bang_bang_reference(tmp_path):
     (strokes / "bang_bang.json").write_text(json.dumps({"fidelity": {"sim": "mujoco"}, "best": best}))
     out = tmp_path / "page.md"
     assert main(["--arm", f"A={arm}", "--bang-bang", f"MuJoCo={strokes}", "--out", str(out)]) == 0
-    row = rows_after(out.read_text(), "## A bang-bang reference")[0]
+    row = table_after(out.read_text(), "## A bang-bang reference")[0]
     assert row == ['MuJoCo (`{"sim": "mujoco"}`)', "0.84 (0.2 s)", "0.80 (0.2 s)", "12.00 (0.2 s)",
                    "765.00 (0.2 s)"]
     assert main(["--arm", f"A={arm}", "--bang-bang", f"MuJoCo={tmp_path}", "--out", str(out)]) == 2

@@ -274,8 +274,9 @@ def evaluate_all(jobs: list[Job], envs: dict, directions: list[float], trials: i
               f"{len(directions)} direction(s) x {trials} trial(s)", flush=True)
         t0 = time.perf_counter()
         results[job.sim] += run_protocol(envs[job.sim], job.controller, job.name, directions, trials, seed)
-        wall[job.sim] += time.perf_counter() - t0
-        print(f"    done in {time.perf_counter() - t0:.0f} s", flush=True)
+        took = time.perf_counter() - t0
+        wall[job.sim] += took
+        print(f"    done in {took:.0f} s", flush=True)
     return results, wall
 
 

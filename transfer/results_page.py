@@ -29,6 +29,7 @@ import numpy as np
 import yaml
 
 from transfer.cli import UsageError, fail
+from transfer.results import TABLE_ROWS
 
 # the paper's Table III (ours / Su et al.'s baseline) at its seven directions: means of 5 trials
 TABLE3_DIRECTIONS = (30, 45, 60, 90, 120, 135, 150)
@@ -47,20 +48,26 @@ PAPER_TABLE3 = {
     ),
     "stage1_max_speed_bl_s": ((1.4, 1.5, 1.7, 1.6, 1.5, 1.6, 1.3), (0.5, 0.7, 0.7, 0.7, 0.4, 0.3, 0.3)),
 }
-SUMMARY = (
-    ("direction_error_deg", "direction error [deg]", 1),
-    ("mean_velocity_direction_error_deg", "mean-velocity direction error [deg]", 1),
-    ("displacement_bl", "displacement [BL]", 2),
-    ("max_forward_speed_bl_s", "max forward speed [BL/s]", 2),
-    ("stage1_max_speed_bl_s", "Stage I max speed [BL/s]", 2),
-    ("max_accel_goal_bl_s2", "max acc. along goal [BL/s²]", 1),
+
+
+def _rows(*keys: str) -> tuple[tuple[str, str, int], ...]:
+    """(key, label, digits) of transfer.results.TABLE_ROWS for these metric keys, in this order."""
+    rows = {row[0]: row for row in TABLE_ROWS}
+    return tuple(rows[key] for key in keys)
+
+
+SUMMARY = _rows(
+    "direction_error_deg",
+    "mean_velocity_direction_error_deg",
+    "displacement_bl",
+    "max_forward_speed_bl_s",
+    "stage1_max_speed_bl_s",
+    "max_accel_goal_bl_s2",
 )
-RATIO_LABELS = {
-    "max_angular_velocity_deg_s": "max angular velocity",
-    "max_accel_goal_bl_s2": "max acc. along goal",
-    "stage1_duration_s": "Stage I duration",
-    "stage1_max_speed_bl_s": "Stage I max speed",
-}
+RATIOS = _rows(
+    "max_angular_velocity_deg_s", "max_accel_goal_bl_s2", "stage1_duration_s", "stage1_max_speed_bl_s"
+)
+RESOLUTION_KEYS = _rows("direction_error_deg", "displacement_bl", "max_forward_speed_bl_s")
 # (fidelity, controller) rows of an arm, in page order
 ROWS = (
     ("mujoco", "baseline"),
@@ -78,6 +85,18 @@ ROW_LABELS = {
 }
 
 
+def read_labelled(spec: str, flag: str, name: str, tool: str) -> tuple[str, Path, dict]:
+    """`LABEL=DIR` of a `tool` output folder -> (label, folder, its JSON file `name`)."""
+    label, sep, folder = spec.partition("=")
+    path = Path(folder) / name
+    if not sep or not label or not path.is_file():
+        raise UsageError(
+            f"{flag} {spec!r}: use LABEL=DIR, DIR a {tool} output folder with its {name} (run "
+            f"python -m {tool} ... --out DIR first)"
+        )
+    return label, Path(folder), json.loads(path.read_text())
+
+
 @dataclass(frozen=True)
 class Arm:
     """One arm's `transfer.compare` output folder and its metrics.json."""
@@ -88,18 +107,11 @@ class Arm:
 
     @classmethod
     def read(cls, spec: str) -> Arm:
-        label, sep, folder = spec.partition("=")
-        path = Path(folder) / "metrics.json"
-        if not sep or not label:
-            raise UsageError(f"--arm {spec!r}: use LABEL=DIR (a transfer.compare output folder)")
-        if not path.is_file():
-            raise UsageError(
-                f"--arm {spec!r}: no {path}; run python -m transfer.compare --out {folder} first"
-            )
-        doc = json.loads(path.read_text())
+        label, folder, doc = read_labelled(spec, "--arm", "metrics.json", "transfer.compare")
+        path = folder / "metrics.json"
         if "pooled" not in doc or "protocol" not in doc:
             raise UsageError(f"{path} is not a transfer.compare metrics.json (no pooled / protocol)")
-        return cls(label, Path(folder), doc)
+        return cls(label, folder, doc)
 
     def has(self, sim: str, controller: str) -> bool:
         return controller in self.doc["pooled"].get(sim, {})
@@ -116,6 +128,11 @@ class Arm:
         return float(np.mean(ours / self.values(sim, "baseline", key, TABLE3_DIRECTIONS)))
 
 
+def evaluation_wall_s(arms: list[Arm]) -> float:
+    """Wall time of the arms' comparisons (both fidelities)."""
+    return sum(sum(a.doc.get("wall_s", {}).values()) for a in arms)
+
+
 def paper_ratio(key: str) -> float:
     ours, baseline = (np.array(v) for v in PAPER_TABLE3[key])
     return float(np.mean(ours / baseline))
@@ -125,7 +142,7 @@ def header(arms: list[Arm], command: str, out: Path) -> list[str]:
     protocol = arms[0].doc["protocol"]
     dirs = protocol["directions_deg"]
     lbm = arms[0].doc["fidelities"]["lbm"]["options"]
-    wall = sum(sum(a.doc.get("wall_s", {}).values()) for a in arms)
+    wall = evaluation_wall_s(arms)
     lines = [
         "# Results: the paper's experiments in both fidelities",
         "",
@@ -211,7 +228,7 @@ def ratio_table(arms: list[Arm]) -> list[str]:
         "| metric | paper (CFD) | " + " | ".join(f"{a.label}: {ROW_LABELS[s, c]}" for a, s, c in cols) + " |",
         "|---|---:|" + "---:|" * len(cols),
     ]
-    for key, label in RATIO_LABELS.items():
+    for key, label, _ in RATIOS:
         cells = [f"{a.ratio(s, c, key):.2f}" for a, s, c in cols]
         lines.append(f"| {label} | {paper_ratio(key):.2f} | " + " | ".join(cells) + " |")
     return [*lines, ""]
@@ -262,25 +279,6 @@ def _at(arm: Arm, sim: str, ctl: str, key: str, direction: float) -> str:
     return f"{arm.values(sim, ctl, key, [direction])[0]:.1f}"
 
 
-RESOLUTION_KEYS = (
-    ("direction_error_deg", "direction error [deg]", 1),
-    ("displacement_bl", "displacement [BL]", 2),
-    ("max_forward_speed_bl_s", "max forward speed [BL/s]", 2),
-)
-
-
-def read_evaluation(spec: str, flag: str) -> tuple[str, Path, dict]:
-    """`LABEL=DIR` of a transfer.evaluate output folder -> (label, folder, its metrics.json)."""
-    label, sep, folder = spec.partition("=")
-    path = Path(folder) / "metrics.json"
-    if not sep or not path.is_file():
-        raise UsageError(
-            f"{flag} {spec!r}: use LABEL=DIR, DIR a transfer.evaluate output folder with a metrics.json "
-            f"(run python -m transfer.evaluate ... --out DIR first)"
-        )
-    return label, Path(folder), json.loads(path.read_text())
-
-
 @dataclass(frozen=True)
 class Finer:
     """An arm's controllers evaluated in a finer LBM (a `transfer.evaluate` folder): the resolution error
@@ -291,7 +289,7 @@ class Finer:
 
     @classmethod
     def read(cls, spec: str) -> Finer:
-        label, folder, doc = read_evaluation(spec, "--finer")
+        label, folder, doc = read_labelled(spec, "--finer", "metrics.json", "transfer.evaluate")
         if doc.get("protocol", {}).get("sim") != "lbm":
             raise UsageError(
                 f"--finer {spec!r}: {folder} is not an LBM evaluation (transfer.evaluate --sim lbm)"
@@ -410,17 +408,6 @@ def bang_bang_table(strokes: list[tuple[str, dict]]) -> list[str]:
     return [*lines, ""]
 
 
-def read_bang_bang(spec: str) -> tuple[str, dict]:
-    label, sep, folder = spec.partition("=")
-    path = Path(folder) / "bang_bang.json"
-    if not sep or not path.is_file():
-        raise UsageError(
-            f"--bang-bang {spec!r}: use LABEL=DIR, DIR a transfer.bang_bang output folder "
-            "(run python -m transfer.bang_bang --out DIR first)"
-        )
-    return label, json.loads(path.read_text())
-
-
 def against_paper(arms: list[Arm]) -> list[str]:
     """The paper's headline numbers beside ours, per arm (the range over the protocol's directions)."""
     ours, theirs = PAPER_TABLE3["stage1_max_speed_bl_s"]
@@ -476,7 +463,7 @@ def compute(arms: list[Arm]) -> list[str]:
             seen.add(run["folder"])
             prov = yaml.safe_load(record.read_text())
             lines.append(f"| `{run['folder']}` | {prov['env_steps']:,} | {prov['wall_time_s'] / 60:.0f} |")
-    wall = sum(sum(a.doc.get("wall_s", {}).values()) for a in arms)
+    wall = evaluation_wall_s(arms)
     return [*lines, "", f"Evaluating them here (the protocol in both fidelities): {wall / 60:.0f} min.", ""]
 
 
@@ -570,8 +557,16 @@ def main(argv: list[str] | None = None) -> int:
     try:
         arms = [Arm.read(spec) for spec in args.arm]
         finer = [Finer.read(spec) for spec in args.finer]
-        circles = [read_evaluation(spec, "--circle") for spec in args.circle]
-        strokes = [read_bang_bang(spec) for spec in args.bang_bang]
+        circles = [
+            read_labelled(spec, "--circle", "metrics.json", "transfer.evaluate") for spec in args.circle
+        ]
+        strokes = [
+            (label, doc)
+            for label, _, doc in (
+                read_labelled(spec, "--bang-bang", "bang_bang.json", "transfer.bang_bang")
+                for spec in args.bang_bang
+            )
+        ]
         unknown = {f.label for f in finer} - {a.label for a in arms}
         if unknown:
             raise UsageError(f"--finer {sorted(unknown)}: no --arm of that label")

@@ -43,9 +43,9 @@ demo: setup
 		rm -rf $(DEMO_RUN); \
 		$(PY) -m training.pretrain --sim mujoco --preset fast --total-steps $(DEMO_STEPS) --out $(DEMO_RUN); \
 	fi
-	$(PY) -m transfer.curves $(DEMO_RUN) --out $(DEMO)/learning_curve.png --overwrite
-	$(PY) -m transfer.evaluate --controller baseline $(DEMO_RUN)/model.zip --out $(DEMO)/eval --overwrite
-	$(PY) -m transfer.render --controller $(DEMO_RUN)/model.zip --direction 60 --out $(DEMO)/video_60deg.mp4 --overwrite
+	$(PY) -m evaluation.curves $(DEMO_RUN) --out $(DEMO)/learning_curve.png --overwrite
+	$(PY) -m evaluation.evaluate --controller baseline $(DEMO_RUN)/model.zip --out $(DEMO)/eval --overwrite
+	$(PY) -m evaluation.render --controller $(DEMO_RUN)/model.zip --direction 60 --out $(DEMO)/video_60deg.mp4 --overwrite
 	@if [ -f $(DEMO_FT)/checkpoints/progress.json ] && [ ! -f $(DEMO_FT)/model.zip ]; then \
 		$(PY) -m transfer.finetune --resume $(DEMO_FT); \
 	elif [ ! -f $(DEMO_FT)/model.zip ]; then \
@@ -64,19 +64,19 @@ results: setup
 	$(PY) -m transfer.compare --pretrained policies/pretrained_calib_rand \
 		--finetuned policies/finetuned_calib_rand_refined_ib --directions $(RESULTS_DIRECTIONS) \
 		--trials $(RESULTS_TRIALS) --out $(RESULTS)/protocol_calib_rand --overwrite
-	$(PY) -m transfer.evaluate --controller baseline policies/pretrained_plain/model.zip --directions=-180:180:15 \
+	$(PY) -m evaluation.evaluate --controller baseline policies/pretrained_plain/model.zip --directions=-180:180:15 \
 		--trials $(RESULTS_TRIALS) --out $(RESULTS)/circle_plain --overwrite
-	$(PY) -m transfer.evaluate --fluid-config docs/results/calibrate_refined/fluid.yaml --controller baseline \
+	$(PY) -m evaluation.evaluate --fluid-config docs/results/calibrate_refined/fluid.yaml --controller baseline \
 		policies/pretrained_calib_rand/model.zip --directions=-180:180:15 --trials $(RESULTS_TRIALS) \
 		--out $(RESULTS)/circle_calib_rand --overwrite
-	$(PY) -m transfer.bang_bang --out $(RESULTS)/bang_bang_mujoco --overwrite
-	$(PY) -m transfer.bang_bang --sim lbm --resolution refined --out $(RESULTS)/bang_bang_lbm --overwrite
-	$(PY) -m transfer.bang_bang --sim lbm --resolution refined $(RESULTS_BODY) --out $(RESULTS)/bang_bang_lbm_ib \
+	$(PY) -m evaluation.bang_bang --out $(RESULTS)/bang_bang_mujoco --overwrite
+	$(PY) -m evaluation.bang_bang --sim lbm --resolution refined --out $(RESULTS)/bang_bang_lbm --overwrite
+	$(PY) -m evaluation.bang_bang --sim lbm --resolution refined $(RESULTS_BODY) --out $(RESULTS)/bang_bang_lbm_ib \
 		--overwrite
-	for arm in plain calib_rand; do $(PY) -m transfer.evaluate --sim lbm --resolution refined2 $(RESULTS_BODY) \
+	for arm in plain calib_rand; do $(PY) -m evaluation.evaluate --sim lbm --resolution refined2 $(RESULTS_BODY) \
 		--controller baseline policies/pretrained_$$arm/model.zip policies/finetuned_$${arm}_refined_ib/model.zip \
 		--directions $(RESULTS_FINER_DIRECTIONS) --trials 1 --out $(RESULTS)/finer_$$arm --overwrite || exit 1; done
-	$(PY) -m transfer.flow_figure --controller policies/finetuned_plain_refined_ib/model.zip --direction 45 \
+	$(PY) -m evaluation.flow_figure --controller policies/finetuned_plain_refined_ib/model.zip --direction 45 \
 		--resolution refined $(RESULTS_BODY) --out docs/figures/results_fig6_45deg.png --overwrite
 	$(PY) -m transfer.results_page --arm plain=$(RESULTS)/protocol_plain \
 		--arm "calibrated + randomized=$(RESULTS)/protocol_calib_rand" --finer plain=$(RESULTS)/finer_plain \

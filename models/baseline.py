@@ -17,7 +17,7 @@ step of the episode; x = |theta_c| / pi in [0, 1]; side s = +1 for a left turn, 
 
 Every command is clipped to the joint range and rate-limited to the servo speed (300°/s: 6° per 0.02 s
 step), starting from the measured joint angles, so the baseline respects the robot's limits by itself.
-Parameters live in models/baseline.yaml (written by models/calibrate_baseline.py).
+Parameters live in models/baseline.yaml (written by evaluation/calibrate_baseline.py).
 """
 
 from __future__ import annotations
@@ -71,7 +71,7 @@ class BaselineParams:
         doc = yaml.safe_load(Path(path).read_text())
         if not isinstance(doc, dict) or not isinstance(doc.get("params"), dict):
             raise ControllerError(f"{path} has no 'params:' mapping; give a YAML written by "
-                                  "python -m models.calibrate_baseline")
+                                  "python -m evaluation.calibrate_baseline")
         data = doc["params"]
         known = {f.name for f in fields(cls)}
         unknown = set(data) - known

@@ -1,4 +1,4 @@
-# Baseline C-start parameters, written by models/calibrate_baseline.py: rerun it, don't edit.
+# Baseline C-start parameters written by python -m evaluation.calibrate_baseline (rerun, do not edit)
 params:
   bend_amp:
   - 0.7760508338907053

@@ -19,7 +19,7 @@ def load_controller(spec: str, env: gym.Env) -> Controller:
         path = Path(spec.removeprefix("baseline:"))
         if not path.is_file():
             raise ControllerError(f"baseline parameter file {path} does not exist; give a YAML written by "
-                                  "python -m models.calibrate_baseline")
+                                  "python -m evaluation.calibrate_baseline")
         controller = BaselineController.for_env(env, BaselineParams.from_yaml(path))
         controller.name = f"baseline:{path.stem}"
         return controller

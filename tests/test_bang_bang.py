@@ -1,4 +1,4 @@
-"""transfer.bang_bang: the strokes run at the servo's limit, the best of the sweep is its maximum, bad
+"""evaluation.bang_bang: the strokes run at the servo's limit, the best of the sweep is its maximum, bad
 switch times are refused."""
 
 import json
@@ -7,17 +7,15 @@ import math
 import numpy as np
 import pytest
 
-from transfer.bang_bang import BangBang, main, parse_switch
-from transfer.cli import make_env
-from transfer.protocol import TrialSpec
-from transfer.rollout import run_episode
+from evaluation.bang_bang import BangBang, main, parse_switch
+from evaluation.cli import make_env
+from training.episode import run_episode
 
 
 def test_the_joints_slew_at_the_servo_limit_then_reverse():
     env = make_env("mujoco", {})
     dt = env.unwrapped.physics.control_dt
-    spec = TrialSpec(direction_deg=0.0, trial=0, seed=0, heading=0.0, escape_direction=0.0)
-    episode = run_episode(env, BangBang(0.2, dt), spec)
+    episode = run_episode(env, BangBang(0.2, dt), 0.0, 0.0, seed=0)
     env.close()
     assert np.all(episode.actions[:10] == 1.0) and np.all(episode.actions[10:] == -1.0)
     joints = np.degrees(episode.trajectory.joint_pos)

@@ -8,12 +8,12 @@ import pytest
 import yaml
 
 import training  # noqa: F401 - registers the env
+from evaluation.protocol import parse_directions
+from evaluation.results import run_protocol, summary
 from models.baseline import PARAMS_YAML, BaselineController, BaselineParams
 from models.controller import ControllerError
 from models.load import load_controller
-from transfer.protocol import TrialSpec, parse_directions
-from transfer.results import run_protocol, summary
-from transfer.rollout import run_episode
+from training.episode import run_episode
 
 
 @pytest.fixture(scope="module")
@@ -23,14 +23,15 @@ def env():
     e.close()
 
 
-def spec(direction_deg, heading=0.0):
-    return TrialSpec(direction_deg, 0, 0, heading, heading + math.radians(direction_deg))
+def start(direction_deg, heading=0.0):
+    """run_episode's (heading, escape direction) in rad for a target `direction_deg` off `heading`."""
+    return heading, heading + math.radians(direction_deg)
 
 
 @pytest.mark.parametrize("direction", [15.0, 60.0, 120.0, 165.0, -90.0, 180.0])
 def test_commands_respect_range_and_rate_in_every_step(env, direction):
     controller = load_controller("baseline", env)
-    episode = run_episode(env, controller, spec(direction))
+    episode = run_episode(env, controller, *start(direction))
     a = episode.actions
     assert a.shape == (50, 5)
     assert np.all(np.abs(a) <= 1.0)  # +-60 deg
@@ -43,7 +44,7 @@ def test_commands_respect_range_and_rate_in_every_step(env, direction):
 def test_stage1_turns_the_head_towards_the_target(env, direction):
     """The bend sign (LEFT_BEND) matches the env's joint convention: a pure Stage 1 bend turns the head."""
     controller = BaselineController.for_env(env, BaselineParams(switch_lead=(0.0, 0.0)))
-    episode = run_episode(env, controller, spec(direction), max_steps=6)
+    episode = run_episode(env, controller, *start(direction), max_steps=6)
     assert controller.stage == 1
     turned = math.degrees(episode.trajectory.heading[-1])
     assert math.copysign(1.0, turned) == math.copysign(1.0, direction) and abs(turned) > 10.0
@@ -51,15 +52,15 @@ def test_stage1_turns_the_head_towards_the_target(env, direction):
 
 def test_right_turns_mirror_left_turns(env):
     controller = load_controller("baseline", env)
-    left = run_episode(env, controller, spec(75.0)).actions
-    right = run_episode(env, controller, spec(-75.0)).actions
+    left = run_episode(env, controller, *start(75.0)).actions
+    right = run_episode(env, controller, *start(-75.0)).actions
     np.testing.assert_allclose(left, -right, atol=1e-5)
 
 
 def test_calibration_record_reproduces(env):
     """The errors recorded in baseline.yaml are what the stored parameters give on the calibration trials.
 
-    Fails when the physics changed since the calibration: rerun `python -m models.calibrate_baseline`."""
+    Fails when the physics changed since the calibration: rerun `python -m evaluation.calibrate_baseline`."""
     record = yaml.safe_load(PARAMS_YAML.read_text())["calibration"]
     controller = BaselineController.for_env(env)
     directions = parse_directions(",".join(str(d) for d in record["directions_deg"]))

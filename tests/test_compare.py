@@ -15,11 +15,11 @@ import yaml
 from markdown_tables import table_after
 
 import training  # noqa: F401 - registers the env
+from evaluation.curves import RunLog
+from evaluation.results import TABLE_ROWS
 from training import pretrain
 from transfer.compare import main
 from transfer.compare_report import learning_curve, learning_summary, steps_to_reach, threshold
-from transfer.curves import RunLog
-from transfer.results import TABLE_ROWS
 
 # the tiny 2-D LBM grid of tests/lbm; smagorinsky 0.2 because random actions (SAC's first steps) made the
 # default 0.1 diverge in about one episode of eight on this grid

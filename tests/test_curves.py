@@ -1,11 +1,11 @@
-"""transfer.curves: trailing smoothing by hand, across-run statistics, the plot written from episodes.csv."""
+"""evaluation.curves: trailing smoothing by hand, across-run statistics, the plot from episodes.csv."""
 
 import csv
 
 import imageio.v3 as iio
 import numpy as np
 
-from transfer.curves import RunLog, curve, load_run, main, trailing_stats
+from evaluation.curves import RunLog, curve, load_run, main, trailing_stats
 
 
 def write_run(folder, returns, length=50):

@@ -1,4 +1,4 @@
-"""transfer.evaluate on tiny settings: outputs written and non-empty; bad input refused, nothing written."""
+"""evaluation.evaluate on tiny settings: outputs written and non-empty; bad input refused, nothing written."""
 
 import json
 
@@ -8,11 +8,11 @@ import numpy as np
 import pytest
 
 import training  # noqa: F401 - registers the env
+from evaluation.evaluate import fig4_direction, main, parse_args
+from evaluation.metrics import METRIC_KEYS
+from evaluation.protocol import ProtocolError, parse_directions, trial_specs
 from models.controller import ControllerError
 from models.load import load_controller
-from transfer.evaluate import fig4_direction, main, parse_args
-from transfer.metrics import METRIC_KEYS
-from transfer.protocol import ProtocolError, parse_directions, trial_specs
 
 OUTPUTS = ("metrics.json", "table.md", "fig4_timeseries.png", "fig4_snapshots.png", "fig5_directions.png")
 

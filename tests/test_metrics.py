@@ -5,7 +5,7 @@ import math
 import numpy as np
 import pytest
 
-from transfer.metrics import (
+from evaluation.metrics import (
     METRIC_KEYS,
     Trajectory,
     accel_goal_bl_s2,

@@ -7,11 +7,11 @@ import numpy as np
 import pytest
 import yaml
 
+from evaluation.cli import make_env
+from evaluation.results import run_protocol
 from fidelity.cli import run_env
 from models.load import load_controller
 from training.runs import read_config
-from transfer.cli import make_env
-from transfer.results import run_protocol
 
 POLICIES = sorted(p for p in (Path(__file__).parents[1] / "policies").iterdir() if p.is_dir())
 PROVENANCE_KEYS = {"run", "arm", "trained_in", "command", "env_steps", "wall_time_s", "committed_in", "date"}

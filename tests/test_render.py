@@ -1,12 +1,12 @@
-"""transfer.render on tiny settings: the MP4 decodes with the expected frame count and size; the flow figure
-(transfer.flow_figure) of a tiny LBM run."""
+"""evaluation.render on tiny settings: the MP4 decodes with the expected frame count and size; the flow figure
+(evaluation.flow_figure) of a tiny LBM run."""
 
 import imageio.v3 as iio
 import numpy as np
 import pytest
 
-from transfer import flow_figure
-from transfer.render import main
+from evaluation import flow_figure
+from evaluation.render import main
 
 
 def test_video_decodes_with_expected_frames_and_size(tmp_path):

@@ -7,7 +7,7 @@ import numpy as np
 import pytest
 from markdown_tables import table_after
 
-from transfer.metrics import METRIC_KEYS
+from evaluation.metrics import METRIC_KEYS
 from transfer.results_page import PAPER_TABLE3, TABLE3_DIRECTIONS, main
 
 DIRECTIONS = [float(d) for d in TABLE3_DIRECTIONS]
@@ -77,7 +77,7 @@ def test_the_page_carries_the_comparisons_numbers(tmp_path):
 
 
 def test_the_finer_lbm_stands_beside_the_lbm_rows(tmp_path):
-    """A transfer.evaluate folder of the arm's controllers in a finer LBM: its numbers beside the arm's."""
+    """A evaluation.evaluate folder of the arm's controllers in a finer LBM: its numbers beside the arm's."""
     tuned = tmp_path / "tuned"
     arm = write_compare(tmp_path / "a", runs=(tmp_path / "pre", tuned))
     finer = tmp_path / "finer"

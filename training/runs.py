@@ -29,6 +29,10 @@ import numpy as np
 import yaml
 from stable_baselines3.common.callbacks import BaseCallback
 
+from fidelity.body import wrap_angle
+from models.controller import SACController
+from training.episode import run_episode
+
 CKPT = "checkpoints"
 
 
@@ -242,18 +246,12 @@ def escape_directions(n_directions: int) -> list[float]:
 
 
 def direction_episode(model, env, escape: float) -> tuple[float, float, float]:
-    """One deterministic episode of `model` (an SB3 model or policy) from heading 0 towards `escape`
+    """One deterministic `run_episode` of `model` (an SB3 model or policy) from heading 0 towards `escape`
     (rad): its return, |final heading error| (deg) and CoM displacement along the escape direction (m)."""
-    obs, _ = env.reset(options={"heading": 0.0, "escape_direction": escape})
-    start = env.unwrapped.state.com_pos.copy()
-    total, done = 0.0, False
-    while not done:
-        action, _ = model.predict(obs, deterministic=True)
-        obs, reward, terminated, truncated, info = env.step(action)
-        total += reward
-        done = terminated or truncated
-    along = np.array([math.cos(escape), math.sin(escape)])
-    return total, abs(math.degrees(info["phi"])), float((env.unwrapped.state.com_pos - start) @ along)
+    episode = run_episode(env, SACController(model, "evaluated"), 0.0, escape)
+    traj = episode.trajectory
+    error = abs(math.degrees(wrap_angle(escape - traj.heading[-1])))
+    return episode.episode_return, error, float((traj.com_pos[-1] - traj.com_pos[0]) @ traj.target_unit)
 
 
 def summarize_directions(results: list[tuple[float, float, float]]) -> dict:

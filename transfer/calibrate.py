@@ -13,7 +13,7 @@ that the recorded actions, replayed open loop in MuJoCo from the same start, giv
 centre-of-mass trajectory (transfer.fluid_fit; docs/calibration.md). Writes into --out:
     rollouts/<name>.npz   each LBM rollout: actions and states (transfer.recordings)
     fluid.yaml            the fitted fluid config, with provenance and the errors before and after; use it
-                          with --fluid-config FILE (training.pretrain, transfer.evaluate, ...)
+                          with --fluid-config FILE (training.pretrain, evaluation.evaluate, ...)
     report.md             trajectory errors per set and per rollout, the fitted parameters
 A rerun of the same command reuses the recordings it finds (resume after an interruption). A folder that
 already holds fluid.yaml or report.md needs --overwrite (refit; the matching recordings are still reused,
@@ -35,6 +35,9 @@ import mujoco
 import numpy as np
 import scipy
 
+from evaluation.cli import UsageError, fail, make_env
+from evaluation.evaluate import glue_negative_directions
+from evaluation.protocol import ProtocolError, parse_directions
 from fidelity import fluid_config
 from fidelity.cli import add_fidelity_args, fidelity_options
 from fidelity.fluid_config import COEF_NAMES, GROUPS, FluidConfig
@@ -42,9 +45,6 @@ from models.baseline import BaselineParams
 from models.controller import ControllerError, load_sac
 from training.task import TaskConfig
 from transfer import fluid_fit, recordings
-from transfer.cli import UsageError, fail, make_env
-from transfer.evaluate import glue_negative_directions
-from transfer.protocol import ProtocolError, parse_directions
 from transfer.recordings import Recording, RolloutSpec
 
 OUTPUTS = ("rollouts", "fluid.yaml", "report.md")

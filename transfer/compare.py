@@ -31,12 +31,17 @@ from pathlib import Path
 
 import numpy as np
 
+from evaluation.cli import UsageError, check_out_dir, fail, make_env
+from evaluation.curves import RunLog
+from evaluation.evaluate import fig4_direction, glue_negative_directions, unique_names
+from evaluation.metrics import STEADY_WINDOW_S
+from evaluation.protocol import HEADING_JITTER_DEG, ProtocolError, parse_directions
+from evaluation.results import metrics_document, run_protocol, summary
 from fidelity.body import BODY_LENGTH
 from fidelity.cli import lbm_option, run_env
 from models.controller import Controller, ControllerError, load_sac
 from models.load import load_controller
 from training.runs import RunError, read_config, read_csv
-from transfer.cli import UsageError, check_out_dir, fail, make_env
 from transfer.compare_report import (
     SIM_LABELS,
     learning_curve,
@@ -44,11 +49,6 @@ from transfer.compare_report import (
     report_markdown,
     zero_shot_gap,
 )
-from transfer.curves import RunLog
-from transfer.evaluate import fig4_direction, glue_negative_directions, unique_names
-from transfer.metrics import STEADY_WINDOW_S
-from transfer.protocol import HEADING_JITTER_DEG, ProtocolError, parse_directions
-from transfer.results import metrics_document, run_protocol, summary
 
 # role (the option's name) -> (fidelity it is trained in, label in the tables)
 ROLES = {"pretrained": ("mujoco", "pretrained"), "finetuned": ("lbm", "fine-tuned"),
@@ -243,7 +243,8 @@ def aggregates(results: list, protocol: dict) -> dict:
 def write_figures(out: Path, pooled_results: dict, gap: dict, curves: dict, learning: dict | None,
                   directions: list[float]) -> list[tuple[str, str]]:
     """Every figure of the report; returns (file name, caption) pairs."""
-    from transfer import compare_figures, figures  # matplotlib only once there is something to plot
+    from evaluation import figures  # matplotlib only once there is something to plot
+    from transfer import compare_figures
 
     d4 = fig4_direction(directions)
     written = []

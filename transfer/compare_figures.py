@@ -1,6 +1,6 @@
 """Figures of the `transfer.compare` report: LBM learning curves with the threshold, zero-shot gap bars.
 
-Colours as in `transfer.figures`: baseline yellow, then pretrained, fine-tuned, scratch in its order.
+Colours as in `evaluation.figures`: baseline yellow, then pretrained, fine-tuned, scratch in its order.
 """
 
 from __future__ import annotations
@@ -10,9 +10,9 @@ from pathlib import Path
 
 import numpy as np
 
+from evaluation.figures import colors, plt  # pyplot on the Agg backend
+from evaluation.results import TABLE_ROWS
 from transfer.compare_report import LearningCurve
-from transfer.figures import colors, plt  # pyplot on the Agg backend
-from transfer.results import TABLE_ROWS
 
 COLORS = colors(["baseline", "pretrained", "fine-tuned", "scratch"])
 

@@ -3,7 +3,7 @@
 - zero-shot gap: per controller run in both fidelities and per metric, the LBM mean over trials divided by
   the MuJoCo mean, per direction and over all directions pooled ("all"); None where the MuJoCo mean is 0.
 - learning curves: the evaluation return of eval.csv (mean over the run's evaluation directions) against
-  LBM env steps; with several runs (seeds) their mean ± 1 std on a common step grid (`transfer.curves`).
+  LBM env steps; with several runs (seeds) their mean ± 1 std on a common step grid (`evaluation.curves`).
 - threshold: final − 0.1·|final| of the from-scratch mean curve's last evaluation ("90 % of the final
   return", also for negative returns); steps to reach it: the first crossing of the mean curve, linear
   between the two evaluations around it.
@@ -15,8 +15,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from transfer.curves import RunLog, curve
-from transfer.results import TABLE_ROWS, TrialResult, by_controller_direction, direction_key, table_markdown
+from evaluation.curves import RunLog, curve
+from evaluation.results import TABLE_ROWS, TrialResult, by_controller_direction, direction_key, table_markdown
 
 THRESHOLD_FRACTION = 0.1  # threshold = final - 0.1 |final|
 SIM_SHORT = {"mujoco": "MuJoCo", "lbm": "LBM"}
@@ -173,7 +173,7 @@ def settings_section(doc: dict) -> list[str]:
     lines += [f"- {SIM_LABELS[sim]}: {_options(f['options'])} ({f['source']})"
               for sim, f in doc["fidelities"].items()]
     directions = ", ".join(f"{d:g}°" for d in p["directions_deg"])
-    lines += ["", f"Protocol (`transfer.results.run_protocol`, as `transfer.evaluate`): directions "
+    lines += ["", f"Protocol (`evaluation.results.run_protocol`, as `evaluation.evaluate`): directions "
               f"{directions}, {p['trials']} trial(s) per direction, seed {p['seed']}, initial heading +x ± "
               f"{p['heading_jitter_deg']:g}°, 1 s episodes; metric definitions in {p['definitions']}.", ""]
     return lines

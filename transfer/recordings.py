@@ -28,8 +28,7 @@ import numpy as np
 
 from models.baseline import BaselineController
 from models.controller import Controller, load_sac
-from transfer.protocol import TrialSpec
-from transfer.rollout import run_episode
+from training.episode import run_episode
 
 FORMAT = "fishstart-recording/1"
 STATE_KEYS = ("time", "com_pos", "com_vel", "heading", "yaw_rate", "joint_pos")
@@ -139,8 +138,8 @@ def expected_meta(spec: RolloutSpec, lbm_config: dict, control_dt: float, baseli
 
 def record(env: gym.Env, spec: RolloutSpec, meta: dict) -> Recording:
     """Run `spec` in `env` (the LBM env) and return the recording."""
-    trial = TrialSpec(math.degrees(spec.escape_direction), 0, 0, spec.heading, spec.escape_direction)
-    episode = run_episode(env, controller_for(env, spec), trial, max_steps=spec.max_steps)
+    episode = run_episode(env, controller_for(env, spec), spec.heading, spec.escape_direction, seed=0,
+                          max_steps=spec.max_steps)
     t = episode.trajectory
     states = {key: np.asarray(getattr(t, key), dtype=np.float64) for key in STATE_KEYS}
     return Recording(spec.name, meta, episode.actions, states)

@@ -6,8 +6,8 @@
         [--flow docs/figures/results_fig6_45deg.png] [--out docs/results.md]
 
 Inputs: per arm a `transfer.compare` folder (--arm: the protocol in both fidelities), optionally the same
-controllers in a finer LBM (--finer: a `transfer.evaluate --sim lbm` folder, the resolution error bar), a
-full-circle evaluation (--circle: `transfer.evaluate`), and per fidelity a `transfer.bang_bang` folder
+controllers in a finer LBM (--finer: a `evaluation.evaluate --sim lbm` folder, the resolution error bar), a
+full-circle evaluation (--circle: `evaluation.evaluate`), and per fidelity a `evaluation.bang_bang` folder
 (--bang-bang). The page: what ran, the summary per arm and fidelity (means over the directions) and what
 it says, ours ÷ baseline beside the paper's Table III ratios, the directions where the fine-tuned policy
 beats the baseline in the LBM, the resolution error bar, the full circle, the paper's headline numbers
@@ -28,8 +28,8 @@ from pathlib import Path
 import numpy as np
 import yaml
 
-from transfer.cli import UsageError, fail
-from transfer.results import TABLE_ROWS
+from evaluation.cli import UsageError, fail
+from evaluation.results import TABLE_ROWS
 
 # the paper's Table III (ours / Su et al.'s baseline) at its seven directions: means of 5 trials
 TABLE3_DIRECTIONS = (30, 45, 60, 90, 120, 135, 150)
@@ -51,7 +51,7 @@ PAPER_TABLE3 = {
 
 
 def _rows(*keys: str) -> tuple[tuple[str, str, int], ...]:
-    """(key, label, digits) of transfer.results.TABLE_ROWS for these metric keys, in this order."""
+    """(key, label, digits) of evaluation.results.TABLE_ROWS for these metric keys, in this order."""
     rows = {row[0]: row for row in TABLE_ROWS}
     return tuple(rows[key] for key in keys)
 
@@ -281,7 +281,7 @@ def _at(arm: Arm, sim: str, ctl: str, key: str, direction: float) -> str:
 
 @dataclass(frozen=True)
 class Finer:
-    """An arm's controllers evaluated in a finer LBM (a `transfer.evaluate` folder): the resolution error
+    """An arm's controllers evaluated in a finer LBM (a `evaluation.evaluate` folder): the resolution error
     bar of its LBM rows."""
 
     label: str
@@ -289,10 +289,10 @@ class Finer:
 
     @classmethod
     def read(cls, spec: str) -> Finer:
-        label, folder, doc = read_labelled(spec, "--finer", "metrics.json", "transfer.evaluate")
+        label, folder, doc = read_labelled(spec, "--finer", "metrics.json", "evaluation.evaluate")
         if doc.get("protocol", {}).get("sim") != "lbm":
             raise UsageError(
-                f"--finer {spec!r}: {folder} is not an LBM evaluation (transfer.evaluate --sim lbm)"
+                f"--finer {spec!r}: {folder} is not an LBM evaluation (evaluation.evaluate --sim lbm)"
             )
         return cls(label, doc)
 
@@ -321,7 +321,7 @@ def resolution_table(arms: list[Arm], finer: list[Finer]) -> list[str]:
         "## Resolution error bar",
         "",
         f"The LBM rows above (`{coarse}`, mean of the trials) against the same controllers in a finer LBM "
-        "(`transfer.evaluate`, its options and trials below); change = finer − coarse.",
+        "(`evaluation.evaluate`, its options and trials below); change = finer − coarse.",
         "",
         "| arm | controller | direction | " + " | ".join(label for _, label, _ in RESOLUTION_KEYS) + " |",
         "|---|---|---:|" + "---:|" * len(RESOLUTION_KEYS),
@@ -352,8 +352,8 @@ def circle_table(circles: list[tuple[str, Path, dict]], page: Path) -> list[str]
     lines = [
         "## The full circle",
         "",
-        "Every direction of the circle (`transfer.evaluate --directions -180:180:15`), each arm's policy in "
-        "the MuJoCo model it was trained in, beside the baseline there.",
+        "Every direction of the circle (`evaluation.evaluate --directions -180:180:15`), each arm's policy "
+        "in the MuJoCo model it was trained in, beside the baseline there.",
         "",
         "| arm | controller | directions | direction error, mean [deg] | worst [deg] | "
         "mean-velocity direction error [deg] | displacement [BL] |",
@@ -386,14 +386,14 @@ BANG_BANG_KEYS = (
 
 
 def bang_bang_table(strokes: list[tuple[str, dict]]) -> list[str]:
-    """transfer.bang_bang's best strokes per fidelity: what the servo's fastest open-loop C-start reaches."""
+    """evaluation.bang_bang's best strokes per fidelity: what the servo's fastest open-loop stroke reaches."""
     if not strokes:
         return []
     lines = [
         "## A bang-bang reference",
         "",
         "Every joint to +60° from rest, then to −60° from a switch time on, the servo slewing at its 300°/s "
-        "(`transfer.bang_bang`, switch times swept): the best of the sweep per quantity (its switch time). "
+        "(`evaluation.bang_bang`, switch times swept): the best of the sweep per quantity (its switch time). "
         "The policies' Stage I max speed cannot exceed the CoM speed, their acceleration along the goal "
         "not the CoM acceleration; a reference for this family of strokes, not a bound over every policy.",
         "",
@@ -533,23 +533,23 @@ def main(argv: list[str] | None = None) -> int:
         action="append",
         default=[],
         metavar="LABEL=DIR",
-        help="an arm's controllers in a finer LBM (a transfer.evaluate folder; repeat per arm)",
+        help="an arm's controllers in a finer LBM (a evaluation.evaluate folder; repeat per arm)",
     )
     ap.add_argument(
         "--circle",
         action="append",
         default=[],
         metavar="LABEL=DIR",
-        help="a full-circle evaluation (a transfer.evaluate folder; repeat per arm)",
+        help="a full-circle evaluation (a evaluation.evaluate folder; repeat per arm)",
     )
     ap.add_argument(
         "--bang-bang",
         action="append",
         default=[],
         metavar="LABEL=DIR",
-        help="a transfer.bang_bang output folder (repeat per fidelity)",
+        help="a evaluation.bang_bang output folder (repeat per fidelity)",
     )
-    ap.add_argument("--flow", type=Path, help="the flow figure (transfer.flow_figure) to show")
+    ap.add_argument("--flow", type=Path, help="the flow figure (evaluation.flow_figure) to show")
     ap.add_argument(
         "--out", type=Path, default=Path("docs/results.md"), help="the page (default docs/results.md)"
     )
@@ -558,12 +558,12 @@ def main(argv: list[str] | None = None) -> int:
         arms = [Arm.read(spec) for spec in args.arm]
         finer = [Finer.read(spec) for spec in args.finer]
         circles = [
-            read_labelled(spec, "--circle", "metrics.json", "transfer.evaluate") for spec in args.circle
+            read_labelled(spec, "--circle", "metrics.json", "evaluation.evaluate") for spec in args.circle
         ]
         strokes = [
             (label, doc)
             for label, _, doc in (
-                read_labelled(spec, "--bang-bang", "bang_bang.json", "transfer.bang_bang")
+                read_labelled(spec, "--bang-bang", "bang_bang.json", "evaluation.bang_bang")
                 for spec in args.bang_bang
             )
         ]
@@ -573,7 +573,8 @@ def main(argv: list[str] | None = None) -> int:
         if len({json.dumps(a.doc["protocol"], sort_keys=True) for a in arms}) > 1:
             raise UsageError("the arms ran different protocols (directions, trials or seed); run them alike")
         if args.flow is not None and not args.flow.is_file():
-            raise UsageError(f"--flow {args.flow}: no such figure; run python -m transfer.flow_figure first")
+            raise UsageError(f"--flow {args.flow}: no such figure; run python -m evaluation.flow_figure "
+                             "first")
     except UsageError as exc:
         return fail(exc)
     command = shlex.join(["python", "-m", "transfer.results_page", *argv])

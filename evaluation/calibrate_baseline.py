@@ -1,15 +1,15 @@
 """Calibrate the baseline C-start in the MuJoCo fidelity: tune its parameters for accurate turns.
 
-    python -m models.calibrate_baseline [--fluid-model inertia] [--directions 15:165:15] [--trials 2]
+    python -m evaluation.calibrate_baseline [--fluid-model inertia] [--directions 15:165:15] [--trials 2]
         [--seed 1] [--maxiter 20] [--out models/baseline.yaml] [--record docs/baseline_calibration.md]
 
 Objective (deg), over `--trials` trials per direction: the mean over directions of the steady-state
-direction error (transfer.metrics: velocity direction, mean over the last 0.2 s) plus half the worst
+direction error (evaluation.metrics: velocity direction, mean over the last 0.2 s) plus half the worst
 direction's; plus `--no-turn-penalty` times the fraction of trials whose head never reached the target
 direction (Stage I is meant to end by heading feedback, as in the paper's baseline); minus
 `--displacement-credit` times the mean displacement along the goal (BL) (so that a controller that
 points the right way but does not move is not preferred). The trials use the evaluation protocol's
-±2° heading jitter with a calibration seed of their own, so `transfer.evaluate` (default seed 0) does not
+±2° heading jitter with a calibration seed of their own, so `evaluation.evaluate` (default seed 0) does not
 score the tuned trials.
 Optimizer: scipy's differential evolution (seeded, deterministic) over the box `BOUNDS`.
 Writes the parameters and the calibration record to --out (YAML) and a Markdown record to --record.
@@ -28,11 +28,13 @@ import yaml
 from scipy.optimize import differential_evolution
 
 import training  # noqa: F401 - registers FishFastStart-v0
+from evaluation.protocol import PAPER_DIRECTIONS, parse_directions
+from evaluation.results import run_protocol, summary, table_markdown
 from models.baseline import PARAMS_YAML, BaselineController, BaselineParams
-from transfer.protocol import PAPER_DIRECTIONS, parse_directions
-from transfer.results import run_protocol, summary, table_markdown
 
 # (field, index within a pair or None, low, high)
+PROG = "python -m evaluation.calibrate_baseline"
+
 BOUNDS = (
     ("bend_amp", 0, 0.0, 1.0), ("bend_amp", 1, 0.0, 1.0),
     ("bend_shape", 0, 0.0, 4.0), ("bend_shape", 1, 0.0, 4.0),
@@ -82,7 +84,7 @@ def calibrate(env: gym.Env, directions: list[float], trials: int, seed: int, max
 
 
 def main(argv: list[str] | None = None) -> int:
-    ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    ap = argparse.ArgumentParser(prog=PROG, description=__doc__.split("\n\n")[0])
     ap.add_argument("--fluid-model", default="inertia", choices=("inertia", "ellipsoid"))
     ap.add_argument("--directions", default=PAPER_DIRECTIONS, help="A:B:STEP or comma list, deg")
     ap.add_argument("--trials", type=int, default=2, help="trials per direction in the objective")
@@ -112,7 +114,7 @@ def main(argv: list[str] | None = None) -> int:
     per_dir = {f"{d:g}": v for d, v in _per_direction(results).items()}
     record = {
         "date": datetime.datetime.now(datetime.timezone.utc).isoformat(timespec="seconds"),
-        "command": "python -m models.calibrate_baseline " + " ".join(sys.argv[1:] if argv is None else argv),
+        "command": " ".join([PROG, *(sys.argv[1:] if argv is None else argv)]),
         "sim": "mujoco", "fluid_model": args.fluid_model, "directions_deg": directions,
         "trials": args.trials, "seed": args.seed,
         "optimizer": f"differential_evolution(maxiter={args.maxiter}, popsize={args.popsize}, "
@@ -123,7 +125,7 @@ def main(argv: list[str] | None = None) -> int:
         "worst_direction_error_deg": s["worst"], "worst_direction_deg": s["worst_direction"],
         "direction_error_deg": per_dir,
     }
-    header = "# Baseline C-start parameters, written by models/calibrate_baseline.py: rerun it, don't edit.\n"
+    header = f"# Baseline C-start parameters written by {PROG} (rerun, do not edit)\n"
     body = yaml.safe_dump({"params": best.to_dict(), "calibration": record}, sort_keys=False)
     args.out.write_text(header + body)
     args.record.parent.mkdir(parents=True, exist_ok=True)

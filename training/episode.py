@@ -1,7 +1,10 @@
-"""Run one episode of a controller in the env and record it as a `Trajectory` (control rate, world frame)."""
+"""The one episode loop: a controller run in the fast-start env from a given start, recorded as a `Trajectory`
+(control rate, world frame). Training's periodic evaluation, the paper's protocol (`evaluation`), the
+videos and the calibration recordings all run their episodes through `run_episode`."""
 
 from __future__ import annotations
 
+import math
 from collections.abc import Callable
 from dataclasses import dataclass
 
@@ -11,8 +14,45 @@ import numpy as np
 from fidelity.base import FishState
 from fidelity.body import BODY_LENGTH
 from models.controller import Controller
-from transfer.metrics import Trajectory
-from transfer.protocol import TrialSpec
+
+
+@dataclass(frozen=True)
+class Trajectory:
+    """One episode sampled at the control rate, the reset state first (N samples, world frame, SI).
+
+    time:      (N,) s.
+    com_pos:   (N, 2) m, centre of mass.
+    com_vel:   (N, 2) m/s.
+    heading:   (N,) rad, yaw of the head link.
+    yaw_rate:  (N,) rad/s, head link angular velocity about +z.
+    stage:     (N,) int, 1 (turning) or 2 (acceleration) at each sample.
+    target:    rad, escape direction (world).
+    midline:   (N, n_points, 2) m, body midline nose to tail tip (for body outlines; may be empty).
+    joint_pos: (N, n_joints) rad (may be empty).
+    """
+
+    time: np.ndarray
+    com_pos: np.ndarray
+    com_vel: np.ndarray
+    heading: np.ndarray
+    yaw_rate: np.ndarray
+    stage: np.ndarray
+    target: float
+    midline: np.ndarray
+    joint_pos: np.ndarray
+
+    def __post_init__(self) -> None:
+        n = len(self.time)
+        if n < 2:
+            raise ValueError(f"a trajectory needs at least 2 samples, got {n}")
+        for name in ("com_pos", "com_vel", "heading", "yaw_rate", "stage"):
+            if len(getattr(self, name)) != n:
+                raise ValueError(f"Trajectory.{name} has {len(getattr(self, name))} samples, time has {n}")
+
+    @property
+    def target_unit(self) -> np.ndarray:
+        """Unit vector p along the escape direction (world)."""
+        return np.array([math.cos(self.target), math.sin(self.target)])
 
 
 @dataclass(frozen=True)
@@ -51,15 +91,17 @@ def trajectory_from_states(states: list[FishState], stages: list[int], target: f
     )
 
 
-def run_episode(env: gym.Env, controller: Controller, spec: TrialSpec, max_steps: int | None = None,
+def run_episode(env: gym.Env, controller: Controller, heading: float, escape_direction: float,
+                seed: int | None = None, max_steps: int | None = None,
                 on_step: Callable[[gym.Env, list[FishState]], None] | None = None,
                 body_length: float = BODY_LENGTH) -> Episode:
-    """Reset `env` to `spec`, run `controller` deterministically until the episode ends (or `max_steps`).
+    """Reset `env` to `heading` and `escape_direction` (rad, world frame; `seed` to `env.reset`, None keeps
+    its generator running), run `controller` deterministically until the episode ends (or `max_steps`).
 
     `on_step(env, states)` is called after the reset and after every step (e.g. to grab video frames).
     """
-    options = {"heading": spec.heading, "escape_direction": spec.escape_direction}
-    obs, _ = env.reset(seed=spec.seed, options=options)
+    options = {"heading": heading, "escape_direction": escape_direction}
+    obs, _ = env.reset(seed=seed, options=options)
     controller.reset()
     states, stages, actions = [env.unwrapped.state], [1], []
     total, switch, done = 0.0, None, False
@@ -76,5 +118,5 @@ def run_episode(env: gym.Env, controller: Controller, spec: TrialSpec, max_steps
         done = terminated or truncated
         if on_step is not None:
             on_step(env, states)
-    trajectory = trajectory_from_states(states, stages, spec.escape_direction, body_length)
+    trajectory = trajectory_from_states(states, stages, escape_direction, body_length)
     return Episode(trajectory, np.array(actions), total, switch)

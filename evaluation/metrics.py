@@ -25,11 +25,11 @@ from __future__ import annotations
 
 import math
 from collections.abc import Iterable, Mapping
-from dataclasses import dataclass
 
 import numpy as np
 
 from fidelity.body import wrap_angle
+from training.episode import Trajectory
 
 STEADY_WINDOW_S = 0.2  # s, the "steady state" averaging window at the end of the episode
 REST_SPEED = 1e-6  # m/s, below this the velocity direction is undefined and the heading is used
@@ -44,45 +44,6 @@ METRIC_KEYS = (
     "stage1_duration_s",
     "stage1_max_speed_bl_s",
 )
-
-
-@dataclass(frozen=True)
-class Trajectory:
-    """One episode sampled at the control rate, the reset state first (N samples, world frame, SI).
-
-    time:      (N,) s.
-    com_pos:   (N, 2) m, centre of mass.
-    com_vel:   (N, 2) m/s.
-    heading:   (N,) rad, yaw of the head link.
-    yaw_rate:  (N,) rad/s, head link angular velocity about +z.
-    stage:     (N,) int, 1 (turning) or 2 (acceleration) at each sample.
-    target:    rad, escape direction (world).
-    midline:   (N, n_points, 2) m, body midline nose to tail tip (for body outlines; may be empty).
-    joint_pos: (N, n_joints) rad (may be empty).
-    """
-
-    time: np.ndarray
-    com_pos: np.ndarray
-    com_vel: np.ndarray
-    heading: np.ndarray
-    yaw_rate: np.ndarray
-    stage: np.ndarray
-    target: float
-    midline: np.ndarray
-    joint_pos: np.ndarray
-
-    def __post_init__(self) -> None:
-        n = len(self.time)
-        if n < 2:
-            raise ValueError(f"a trajectory needs at least 2 samples, got {n}")
-        for name in ("com_pos", "com_vel", "heading", "yaw_rate", "stage"):
-            if len(getattr(self, name)) != n:
-                raise ValueError(f"Trajectory.{name} has {len(getattr(self, name))} samples, time has {n}")
-
-    @property
-    def target_unit(self) -> np.ndarray:
-        """Unit vector p along the escape direction (world)."""
-        return np.array([math.cos(self.target), math.sin(self.target)])
 
 
 def swimming_direction(traj: Trajectory) -> np.ndarray:

@@ -1,7 +1,7 @@
 """A bang-bang reference for agility: every joint to one stop, then to the other, the fastest bend the servo
 allows, swept over the switch time; the best speeds and acceleration it reaches in a fidelity.
 
-    python -m transfer.bang_bang [--sim mujoco|lbm] [--resolution refined] [--lbm KEY=VALUE ...]
+    python -m evaluation.bang_bang [--sim mujoco|lbm] [--resolution refined] [--lbm KEY=VALUE ...]
         [--switch 0.04:0.60:0.04] [--out DIR] [--overwrite]
 
 The C-start's two strokes at their limit: all five joint targets at +1 (60°, the fish bends into a C) from
@@ -23,12 +23,11 @@ from pathlib import Path
 
 import numpy as np
 
+from evaluation.cli import UsageError, check_out_dir, fail, make_env
 from fidelity.body import BODY_LENGTH
 from fidelity.cli import add_fidelity_args, fidelity_options, pin_body
 from models.controller import Controller
-from transfer.cli import UsageError, check_out_dir, fail, make_env
-from transfer.protocol import TrialSpec
-from transfer.rollout import run_episode
+from training.episode import run_episode
 
 
 class BangBang(Controller):
@@ -50,8 +49,7 @@ class BangBang(Controller):
 
 def stroke_figures(env, switch: float) -> dict:
     """One bang-bang episode from rest at heading 0: its goal-free agility figures (BL/s, BL/s², deg/s)."""
-    spec = TrialSpec(direction_deg=0.0, trial=0, seed=0, heading=0.0, escape_direction=0.0)
-    traj = run_episode(env, BangBang(switch, env.unwrapped.physics.control_dt), spec).trajectory
+    traj = run_episode(env, BangBang(switch, env.unwrapped.physics.control_dt), 0.0, 0.0, seed=0).trajectory
     forward = np.stack([np.cos(traj.heading), np.sin(traj.heading)], axis=1)
     accel = np.gradient(traj.com_vel, traj.time, axis=0)
     return {"switch_s": switch,
@@ -74,7 +72,7 @@ def parse_switch(text: str) -> list[float]:
 
 
 def main(argv: list[str] | None = None) -> int:
-    ap = argparse.ArgumentParser(prog="python -m transfer.bang_bang", description=__doc__,
+    ap = argparse.ArgumentParser(prog="python -m evaluation.bang_bang", description=__doc__,
                                  formatter_class=argparse.RawDescriptionHelpFormatter)
     add_fidelity_args(ap)
     ap.add_argument("--switch", type=parse_switch, default=parse_switch("0.04:0.60:0.04"),

@@ -1,4 +1,4 @@
-"""Small helpers shared by the transfer CLIs: input errors, output-path safety, the env.
+"""Small helpers shared by the evaluation and transfer CLIs: input errors, output-path safety, the env.
 
 Headless rendering: importing `fidelity` sets MUJOCO_GL=egl when there is no display (before MuJoCo loads).
 """

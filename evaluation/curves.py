@@ -1,6 +1,6 @@
 """Fig. 3-style learning curve from one or more training runs (each run folder = one seed).
 
-    python -m transfer.curves RUN_DIR [RUN_DIR ...] [--window 50] [--out runs/learning_curve.png]
+    python -m evaluation.curves RUN_DIR [RUN_DIR ...] [--window 50] [--out runs/learning_curve.png]
         [--label NAME] [--overwrite]
 
 Reads each run's episodes.csv (written during training by `training.runs.EpisodeLogCallback`: env
@@ -19,8 +19,8 @@ from pathlib import Path
 
 import numpy as np
 
+from evaluation.cli import UsageError, check_out_file, fail
 from training.runs import read_csv
-from transfer.cli import UsageError, check_out_file, fail
 
 EPISODES_CSV = "episodes.csv"
 
@@ -91,7 +91,7 @@ def plot(runs: list[RunLog], window: int, path: Path, label: str) -> None:
 
 
 def main(argv: list[str] | None = None) -> int:
-    ap = argparse.ArgumentParser(prog="python -m transfer.curves", description=__doc__.split("\n\n")[0])
+    ap = argparse.ArgumentParser(prog="python -m evaluation.curves", description=__doc__.split("\n\n")[0])
     ap.add_argument("runs", nargs="+", type=Path, help="training run folders (one per seed)")
     ap.add_argument("--window", type=int, default=50, help="smoothing window in episodes (default 50)")
     ap.add_argument("--out", type=Path, default=Path("runs/learning_curve.png"))

@@ -1,13 +1,13 @@
 """Render one episode to an MP4, offscreen (MuJoCo; headless via EGL), with target arrow and CoM trail.
 
-    python -m transfer.render [--sim mujoco|lbm] [--resolution cpu] [--lattice D3Q19|D2Q9]
+    python -m evaluation.render [--sim mujoco|lbm] [--resolution cpu] [--lattice D3Q19|D2Q9]
         [--controller baseline|PATH.zip] [--direction 60] [--out video.mp4] [--width 640] [--height 480]
         [--camera top|angled|vorticity|speed|top:vorticity|...] [--vmax V] [--steps N] [--seed 0]
         [--overwrite]
 
 One frame after the reset and one per control step (51 frames for the 1 s episode, played at the control
 rate, 50 fps, so the video runs in real time). The initial heading gets the protocol's ±2° deviation
-drawn from --seed, as trial 0 of `transfer.evaluate`. An existing --out is refused unless --overwrite;
+drawn from --seed, as trial 0 of `evaluation.evaluate`. An existing --out is refused unless --overwrite;
 the file appears only when the video is complete.
 """
 
@@ -21,17 +21,17 @@ from pathlib import Path
 import imageio.v2 as imageio
 import numpy as np
 
+from evaluation.cli import UsageError, check_out_file, fail, make_env
+from evaluation.protocol import trial_specs
 from fidelity.body import Overlay
 from fidelity.cli import add_fidelity_args, fidelity_options
 from models.controller import ControllerError
 from models.load import load_controller
-from transfer.cli import UsageError, check_out_file, fail, make_env
-from transfer.protocol import trial_specs
-from transfer.rollout import Episode, run_episode
+from training.episode import Episode, run_episode
 
 
 def parse_args(argv: list[str] | None) -> argparse.Namespace:
-    ap = argparse.ArgumentParser(prog="python -m transfer.render", description=__doc__.split("\n\n")[0])
+    ap = argparse.ArgumentParser(prog="python -m evaluation.render", description=__doc__.split("\n\n")[0])
     add_fidelity_args(ap)
     ap.add_argument("--controller", default="baseline",
                     help="'baseline' (default), 'baseline:PARAMS.yaml' or a SAC model.zip path")
@@ -71,7 +71,8 @@ def render_episode(env, controller, direction: float, seed: int, width: int, hei
                           target_origin=tuple(states[0].com_pos), label=label)
         frames.append(env.unwrapped.physics.render(width, height, camera=camera, overlay=overlay, **scale))
 
-    episode = run_episode(env, controller, spec, max_steps=steps, on_step=grab)
+    episode = run_episode(env, controller, spec.heading, spec.escape_direction, spec.seed, max_steps=steps,
+                          on_step=grab)
     return frames, episode
 
 

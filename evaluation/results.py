@@ -10,11 +10,11 @@ from pathlib import Path
 import gymnasium as gym
 import numpy as np
 
+from evaluation.metrics import METRIC_KEYS, aggregate, trial_metrics
+from evaluation.protocol import TrialSpec, trial_specs
 from fidelity.body import BODY_LENGTH
 from models.controller import Controller
-from transfer.metrics import METRIC_KEYS, aggregate, trial_metrics
-from transfer.protocol import TrialSpec, trial_specs
-from transfer.rollout import Episode, run_episode
+from training.episode import Episode, run_episode
 
 
 @dataclass(frozen=True)
@@ -38,7 +38,8 @@ def run_protocol(env: gym.Env, controller: Controller, name: str, directions: li
     out = []
     for direction in directions:
         for spec in trial_specs(direction, trials, seed):
-            episode = run_episode(env, controller, spec, body_length=body_length)
+            episode = run_episode(env, controller, spec.heading, spec.escape_direction, spec.seed,
+                                  body_length=body_length)
             out.append(TrialResult(name, spec, episode, trial_metrics(episode.trajectory, body_length)))
     return out
 

@@ -1,6 +1,6 @@
 """The paper's evaluation protocol (Sec. III): Table III, Figs. 4-5, for one or more controllers.
 
-    python -m transfer.evaluate [--sim mujoco|lbm] [--fluid-model inertia|ellipsoid]
+    python -m evaluation.evaluate [--sim mujoco|lbm] [--fluid-model inertia|ellipsoid]
         [--controller baseline baseline:PARAMS.yaml PATH.zip ...]
         [--directions 15:165:15 | 30,90,150 | -180:180:15] [--trials 5] [--seed 0] [--out DIR] [--overwrite]
 
@@ -23,14 +23,14 @@ import sys
 import time
 from pathlib import Path
 
+from evaluation.cli import UsageError, check_out_dir, fail, make_env
+from evaluation.metrics import STEADY_WINDOW_S
+from evaluation.protocol import HEADING_JITTER_DEG, PAPER_DIRECTIONS, ProtocolError, parse_directions
+from evaluation.results import run_protocol, summary, table_markdown, write_metrics_json
 from fidelity.body import BODY_LENGTH
 from fidelity.cli import add_fidelity_args, fidelity_options, pin_body
 from models.controller import ControllerError
 from models.load import load_controller
-from transfer.cli import UsageError, check_out_dir, fail, make_env
-from transfer.metrics import STEADY_WINDOW_S
-from transfer.protocol import HEADING_JITTER_DEG, PAPER_DIRECTIONS, ProtocolError, parse_directions
-from transfer.results import run_protocol, summary, table_markdown, write_metrics_json
 
 FIG4_DIRECTION = 60.0  # deg, the paper's Fig. 4 case
 
@@ -47,7 +47,7 @@ def glue_negative_directions(argv: list[str]) -> list[str]:
 
 
 def parse_args(argv: list[str] | None) -> argparse.Namespace:
-    ap = argparse.ArgumentParser(prog="python -m transfer.evaluate", description=__doc__.split("\n\n")[0])
+    ap = argparse.ArgumentParser(prog="python -m evaluation.evaluate", description=__doc__.split("\n\n")[0])
     add_fidelity_args(ap)
     ap.add_argument("--controller", nargs="+", action="extend", default=None, metavar="SPEC",
                     help="'baseline', 'baseline:PARAMS.yaml' (other calibration) or the path of a SAC "
@@ -108,7 +108,7 @@ def main(argv: list[str] | None = None) -> int:
     }
     env.close()
 
-    from transfer import figures  # matplotlib only once there is something to plot
+    from evaluation import figures  # matplotlib only once there is something to plot
 
     out.mkdir(parents=True, exist_ok=True)
     write_metrics_json(out / "metrics.json", results, protocol)

@@ -14,9 +14,9 @@ matplotlib.use("Agg")
 import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 
+from evaluation.metrics import direction_error_deg, displacement_bl, forward_speed_bl_s  # noqa: E402
+from evaluation.results import TrialResult, by_controller_direction  # noqa: E402
 from fidelity.body import BODY_LENGTH  # noqa: E402
-from transfer.metrics import direction_error_deg, displacement_bl, forward_speed_bl_s  # noqa: E402
-from transfer.results import TrialResult, by_controller_direction  # noqa: E402
 
 BASELINE_COLOR = "#e0a800"
 OTHER_COLORS = ("#1f6fb4", "#2ca02c", "#17becf", "#9467bd", "#8c564b")

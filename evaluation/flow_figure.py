@@ -1,6 +1,6 @@
 """The paper's Fig. 6: the flow round one C-start, a policy beside the baseline, in the LBM.
 
-    python -m transfer.flow_figure --controller runs/<run>/model.zip [--reference baseline] [--direction 45]
+    python -m evaluation.flow_figure --controller runs/<run>/model.zip [--reference baseline] [--direction 45]
         [--resolution refined] [--lattice D3Q19|D2Q9] [--lbm KEY=VALUE] [--field vorticity|speed]
         [--vmax 30] [--camera top] [--width 480] [--height 360] [--seed 0] [--out runs/fig6.png]
         [--overwrite]
@@ -23,18 +23,19 @@ from pathlib import Path
 
 import numpy as np
 
+from evaluation.cli import UsageError, check_out_file, fail, make_env
+from evaluation.render import render_episode
 from fidelity.cli import add_fidelity_args, fidelity_options
 from fidelity.lbm.render import FIELD_KINDS
 from models.controller import ControllerError
 from models.load import load_controller
-from transfer.cli import UsageError, check_out_file, fail, make_env
-from transfer.render import render_episode
 
 COLUMNS = ("Stage I end", "the stroke, midway", "Stage II end")
 
 
 def parse_args(argv: list[str] | None) -> argparse.Namespace:
-    ap = argparse.ArgumentParser(prog="python -m transfer.flow_figure", description=__doc__.split("\n\n")[0])
+    ap = argparse.ArgumentParser(prog="python -m evaluation.flow_figure",
+                                 description=__doc__.split("\n\n")[0])
     add_fidelity_args(ap, default_sim="lbm")
     ap.add_argument("--controller", required=True, help="the policy: a SAC model.zip path (or 'baseline')")
     ap.add_argument("--reference", default="baseline", help="the second row (default: the baseline C-start)")

@@ -13,8 +13,8 @@ from stable_baselines3.common.buffers import ReplayBuffer
 from training.env import action_space, observation_space
 from training.pretrain import main as pretrain
 from transfer import replay
-from transfer.finetune import FinetuneSAC
 from transfer.finetune import main as finetune
+from transfer.finetune_sac import FinetuneSAC
 
 # a 2-D section on a coarse grid: the fine-tuning machinery, not the fluid, is under test here (the D3Q19
 # kernels took 170 s of compiling from a cold cache; the env's 3-D contract is tests/lbm/test_physics.py's)

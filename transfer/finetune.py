@@ -39,7 +39,6 @@ from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
-from stable_baselines3 import SAC
 
 from fidelity.cli import add_fidelity_args, fidelity_options
 from models.controller import ControllerError, check_spaces
@@ -49,75 +48,7 @@ from training.runs import RunError, latest_checkpoint, read_config, resume_confi
 from training.versions import versions
 from training.workers import add_worker_args, check_worker_args, hosting, resume_hosting
 from transfer import replay
-
-
-class FinetuneSAC(SAC):
-    """SAC that explores with its (pretrained) policy from the first step, holds the actor and the entropy
-    temperature still until env step `actor_starts` (critic warm-up: their learning rates are 0, so Adam
-    leaves them unchanged while the critics adapt to the new fidelity's returns), and then, while
-    `anchor_weight` > 0, pulls the actor towards the pretrained one.
-
-    The anchor adds `weight * mean |a(s) - a0(s)|^2` to the actor loss, a(s) and a0(s) the deterministic
-    (squashed, in [-1, 1]) actions of the actor and of the pretrained actor at a batch of replay
-    observations; the weight falls linearly from `anchor_weight` at `actor_starts` to 0 at `actor_starts +
-    anchor_steps`. It keeps the actor from following young critics, fitted to a small on-policy buffer,
-    into actions where they extrapolate (the early dip, docs/transfer.md)."""
-
-    actor_starts: int = 0
-    anchor_weight: float = 0.0
-    anchor_steps: int = 0
-    anchor_model: str | None = None  # the pretrained model.zip whose actor is the anchor
-
-    def _sample_action(self, learning_starts, action_noise=None, n_envs=1):
-        return super()._sample_action(0, action_noise, n_envs)
-
-    def _update_learning_rate(self, optimizers) -> None:
-        super()._update_learning_rate(optimizers)
-        if self.num_timesteps < self.actor_starts:
-            for optimizer in (self.actor.optimizer, self.ent_coef_optimizer):
-                for group in getattr(optimizer, "param_groups", []):
-                    group["lr"] = 0.0
-
-    def _excluded_save_params(self) -> list[str]:
-        return [*super()._excluded_save_params(), "_anchor"]
-
-    def current_anchor_weight(self) -> float:
-        """The anchor's weight at the current env step."""
-        if self.anchor_steps <= 0:
-            return 0.0
-        left = 1.0 - (self.num_timesteps - self.actor_starts) / self.anchor_steps
-        return self.anchor_weight * min(max(left, 0.0), 1.0)
-
-    def _setup_learn(self, *args, **kwargs):
-        result = super()._setup_learn(*args, **kwargs)
-        if self.anchor_weight > 0 and getattr(self, "_anchor", None) is None:
-            self._anchor = _frozen_actor(Path(self.anchor_model), self.device)
-            self.actor.optimizer.register_step_pre_hook(self._anchor_gradient)
-        return result
-
-    def _anchor_gradient(self, optimizer, args, kwargs) -> None:
-        """Optimizer pre-step hook: add the anchor's gradient to the actor loss's."""
-        import torch
-
-        weight = self.current_anchor_weight()
-        if weight <= 0 or self.num_timesteps < self.actor_starts:
-            return
-        obs = self.replay_buffer.sample(self.batch_size, env=self._vec_normalize_env).observations
-        with torch.no_grad():
-            target = self._anchor(obs, deterministic=True)
-        loss = weight * ((self.actor(obs, deterministic=True) - target) ** 2).sum(dim=1).mean()
-        loss.backward()
-        self.logger.record("train/anchor_loss", loss.item())
-
-
-def _frozen_actor(model: Path, device):
-    """The actor of the SAC model.zip at `model`, without gradients."""
-    if not model.is_file():
-        raise RunError(f"the anchor policy {model} (this run's --init) is gone; put it back there to "
-                       "continue the run")
-    actor = SAC.load(model, device=device).actor
-    actor.requires_grad_(False)
-    return actor
+from transfer.finetune_sac import FinetuneSAC
 
 
 @dataclass(frozen=True)
@@ -280,8 +211,6 @@ def carried_transitions(init: Init, choice: str | float, seed: int) -> dict | No
 
 def model_factory(init: Init, carried: dict | None):
     """`new_model(cfg, venv, run_dir)` for training.pretrain.train: the pretrained SAC, set up for the run."""
-    import torch
-    from stable_baselines3.common.buffers import ReplayBuffer
 
     def new_model(cfg: dict, venv, run_dir: Path) -> FinetuneSAC:
         sac, options = cfg["sac"], cfg["finetune"]
@@ -289,29 +218,15 @@ def model_factory(init: Init, carried: dict | None):
         starts = 0 if n_carried >= int(sac["batch_size"]) else int(sac["batch_size"])
         settings = {key: sac[key] for key in ("batch_size", "gamma", "tau", "train_freq", "gradient_steps",
                                                "target_entropy")}
-        model = FinetuneSAC.load(init.model, env=venv, device=cfg["device"], buffer_size=1,
-                                 learning_starts=starts, learning_rate=options["learning_rate"],
-                                 tensorboard_log=str(run_dir / "tb"), verbose=0, **settings)
-        model.actor_starts = starts + int(options["critic_warmup"])
-        model.anchor_weight = float(options["anchor_weight"])
-        model.anchor_steps = int(options["anchor_steps"])
-        model.anchor_model = str(init.model)
-        model.num_timesteps = 0  # steps in the new fidelity
-        model.set_random_seed(int(cfg["seed"]))
-        model.buffer_size = int(sac["buffer_size"]) + n_carried
-        model.replay_buffer = ReplayBuffer(model.buffer_size, model.observation_space, model.action_space,
-                                           device=model.device, n_envs=venv.num_envs)
+        model = FinetuneSAC.from_pretrained(
+            init.model, venv, device=cfg["device"], seed=int(cfg["seed"]),
+            tensorboard_log=str(run_dir / "tb"), settings=settings,
+            buffer_size=int(sac["buffer_size"]) + n_carried, learning_starts=starts,
+            learning_rate=options["learning_rate"], ent_coef=options["ent_coef"],
+            actor_starts=starts + int(options["critic_warmup"]),
+            anchor_weight=float(options["anchor_weight"]), anchor_steps=int(options["anchor_steps"]))
         if carried is not None:
             print(f"carried {replay.fill(model.replay_buffer, carried)} pretraining transitions over")
-        ent = options["ent_coef"]
-        if isinstance(ent, float):  # a fixed temperature
-            model.ent_coef, model.ent_coef_optimizer = ent, None
-            model.ent_coef_tensor = torch.tensor(ent, device=model.device)
-        elif ent.startswith("auto:"):  # auto-tuning again, from the given value
-            model.ent_coef = f"auto_{ent.removeprefix('auto:')}"
-            model.log_ent_coef = torch.log(torch.tensor([float(ent.removeprefix("auto:"))],
-                                                        device=model.device)).requires_grad_(True)
-            model.ent_coef_optimizer = torch.optim.Adam([model.log_ent_coef], lr=model.lr_schedule(1))
         return model
 
     return new_model

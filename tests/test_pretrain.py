@@ -60,11 +60,12 @@ def test_killed_run_resumes_with_the_logs_of_an_uninterrupted_run(tmp_path):
                             stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, env=ENV)
     progress = out / "checkpoints" / "progress.json"
 
-    def logged_past_checkpoint():  # an evaluation and episodes after the last checkpoint
+    def logged_past_checkpoint():  # an evaluation, episodes and TensorBoard events after the last checkpoint
         if not progress.exists() or not (out / "eval.csv").exists():
             return False
         at = json.loads(progress.read_text())["num_timesteps"]
-        return csv_steps(out / "eval.csv")[-1] > at and csv_steps(out / "episodes.csv")[-1] > at
+        return (csv_steps(out / "eval.csv")[-1] > at and csv_steps(out / "episodes.csv")[-1] > at
+                and any(step > at for _, step in scalar_events(out / "tb")))
 
     deadline = time.time() + 240
     while not logged_past_checkpoint() and time.time() < deadline and proc.poll() is None:

@@ -19,12 +19,13 @@ import argparse
 import copy
 import sys
 import time
-from dataclasses import dataclass
+from dataclasses import asdict, dataclass, replace
 from pathlib import Path
 
 import yaml
 
 from fidelity.cli import add_fidelity_args, fidelity_options, pin_body, run_env
+from training.config import RunConfig
 from training.runs import (
     EVAL_SEED_OFFSET,
     CheckpointCallback,
@@ -40,7 +41,6 @@ from training.runs import (
 )
 from training.versions import versions
 from training.workers import (
-    NO_WORKER_FLAGS,
     Hosting,
     WorkerError,
     add_worker_args,
@@ -134,13 +134,13 @@ def preset_config(preset: str, config: Path | None, total_steps: int | None,
     return cfg, overrides
 
 
-def resolve_config(args: Args) -> dict:
+def resolve_config(args: Args) -> RunConfig:
     """The full run configuration: preset, then --config file, then flags."""
     cfg, _ = preset_config(args.preset, args.config, args.total_steps, args.n_envs)
     host = hosting(args.sim, int(cfg["n_envs"]), args.hosting)
-    return {"preset": args.preset, "seed": args.seed, "device": args.device,
-            "env": {"sim": args.sim, **args.fidelity}, **cfg, "workers": host and host.config(),
-            "versions": versions()}
+    return RunConfig.from_dict({"preset": args.preset, "seed": args.seed, "device": args.device,
+                                "env": {"sim": args.sim, **args.fidelity}, **cfg,
+                                "workers": host and host.config(), "versions": versions()})
 
 
 class RunEnvs:
@@ -168,7 +168,7 @@ class RunEnvs:
             self.eval_env.close()
 
 
-def make_envs(cfg: dict, seed: int) -> RunEnvs:
+def make_envs(cfg: RunConfig, seed: int) -> RunEnvs:
     """The run's envs, env i seeded seed + i (each in a Monitor, for episode stats), evaluations seeded
     seed + 10,000.
 
@@ -181,17 +181,14 @@ def make_envs(cfg: dict, seed: int) -> RunEnvs:
 
     import training  # noqa: F401  (registers the env)
 
-    options, n_envs, n_directions = run_env(cfg["env"]), int(cfg["n_envs"]), int(cfg["eval_directions"])
-    if "workers" in cfg:
-        host = cfg["workers"] and Hosting.from_config(cfg["workers"])
-    else:  # a run from before training.workers: the flags' defaults
-        host = hosting(options["sim"], n_envs, NO_WORKER_FLAGS)
-    if host is not None:
-        return RunEnvs(make_workers(options, n_envs, seed, host), n_directions)
+    options, n_envs = run_env(cfg.env), cfg.n_envs
+    if cfg.workers is not None:
+        host = Hosting.from_config(cfg.workers)
+        return RunEnvs(make_workers(options, n_envs, seed, host), cfg.eval_directions)
     venv = make_vec_env("FishFastStart-v0", n_envs=n_envs, seed=seed, env_kwargs=options)
     eval_env = gymnasium.make("FishFastStart-v0", **nominal(options))
     eval_env.reset(seed=seed + EVAL_SEED_OFFSET)
-    return RunEnvs(venv, n_directions, eval_env)
+    return RunEnvs(venv, cfg.eval_directions, eval_env)
 
 
 def check_fidelity(env_options: dict) -> dict:
@@ -208,21 +205,21 @@ def check_fidelity(env_options: dict) -> dict:
     return pin_body(env_options, physics)
 
 
-def default_out(cfg: dict) -> Path:
+def default_out(cfg: RunConfig) -> Path:
     stamp = time.strftime("%Y%m%d-%H%M%S")
-    return Path("runs/pretrain") / f"{stamp}_{cfg['env']['sim']}_{cfg['preset']}_s{cfg['seed']}"
+    return Path("runs/pretrain") / f"{stamp}_{cfg.sim}_{cfg.preset}_s{cfg.seed}"
 
 
-def new_sac(cfg: dict, venv, run_dir: Path):
+def new_sac(cfg: RunConfig, venv, run_dir: Path):
     """A fresh SAC with the run's settings (Table I / the preset), logging to run_dir/tb."""
     from stable_baselines3 import SAC
 
-    return SAC("MlpPolicy", venv, policy_kwargs={"net_arch": list(cfg["net_arch"])},
-               tensorboard_log=str(run_dir / "tb"), seed=int(cfg["seed"]), device=cfg["device"],
-               verbose=0, **cfg["sac"])
+    return SAC("MlpPolicy", venv, policy_kwargs={"net_arch": list(cfg.net_arch)},
+               tensorboard_log=str(run_dir / "tb"), seed=cfg.seed, device=cfg.device, verbose=0,
+               **asdict(cfg.sac))
 
 
-def estimate_wall_time(model, envs: RunEnvs, cfg: dict, remaining: int) -> str:
+def estimate_wall_time(model, envs: RunEnvs, cfg: RunConfig, remaining: int) -> str:
     """Time one episode of the training envs (stepped together, random actions, after a first step, which
     compiles the LBM kernels) and one round of evaluation episodes (as many as run at once); extrapolate
     to `remaining` env steps and their evaluations (gradient updates not included)."""
@@ -245,12 +242,12 @@ def estimate_wall_time(model, envs: RunEnvs, cfg: dict, remaining: int) -> str:
     t0 = time.perf_counter()
     envs.evaluate(model, envs.parallel_episodes)
     round_s = time.perf_counter() - t0
-    evals = remaining // int(cfg["eval_every"]) + 1
-    rounds = -(-int(cfg["eval_directions"]) // envs.parallel_episodes)
+    evals = remaining // cfg.eval_every + 1
+    rounds = -(-cfg.eval_directions // envs.parallel_episodes)
     total = remaining / venv.num_envs * step_s + evals * rounds * round_s
     return (f"one control step of {venv.num_envs} env(s) together {1e3 * step_s:.0f} ms, "
             f"{envs.parallel_episodes} evaluation episode(s) together {round_s:.1f} s: {remaining} env steps "
-            f"and {evals} evaluations of {cfg['eval_directions']} episodes take about {_duration(total)}, "
+            f"and {evals} evaluations of {cfg.eval_directions} episodes take about {_duration(total)}, "
             "plus the gradient updates")
 
 
@@ -258,8 +255,8 @@ def _duration(seconds: float) -> str:
     return f"{seconds / 3600:.1f} h" if seconds > 5400 else f"{seconds / 60:.0f} min"
 
 
-def train(run_dir: Path, cfg: dict, resume: bool, new_model=new_sac, algorithm=None) -> Path:
-    """Train (or continue) the run in `run_dir` to cfg['total_steps']; returns the final model path.
+def train(run_dir: Path, cfg: RunConfig, resume: bool, new_model=new_sac, algorithm=None) -> Path:
+    """Train (or continue) the run in `run_dir` to `cfg.total_steps`; returns the final model path.
 
     `new_model(cfg, venv, run_dir)` builds the model of a new run (default: a fresh SAC); a resumed
     run loads its checkpoint with `algorithm.load` (default SAC).
@@ -268,7 +265,7 @@ def train(run_dir: Path, cfg: dict, resume: bool, new_model=new_sac, algorithm=N
     from stable_baselines3 import SAC
 
     algorithm = algorithm or SAC
-    torch.set_num_threads(int(cfg["torch_threads"]))
+    torch.set_num_threads(cfg.torch_threads)
     start_steps = 0
     if resume:
         model_path, buffer_path, start_steps = latest_checkpoint(run_dir)
@@ -276,21 +273,21 @@ def train(run_dir: Path, cfg: dict, resume: bool, new_model=new_sac, algorithm=N
         if discarded is not None:
             print(f"logs cut back to the checkpoint at {start_steps} env steps; "
                   f"what the stopped process logged after it is kept in {discarded}")
-    remaining = int(cfg["total_steps"]) - start_steps
-    envs = make_envs(cfg, seed=int(cfg["seed"]) + start_steps)
+    remaining = cfg.total_steps - start_steps
+    envs = make_envs(cfg, seed=cfg.seed + start_steps)
     venv = envs.venv
     if resume:
-        model = algorithm.load(model_path, env=venv, device=cfg["device"])
+        model = algorithm.load(model_path, env=venv, device=cfg.device)
         model.load_replay_buffer(buffer_path)
         print(f"resuming {run_dir} at {start_steps} env steps ({max(remaining, 0)} to go)")
     else:
         model = new_model(cfg, venv, run_dir)
-    checkpoint = CheckpointCallback(run_dir, int(cfg["checkpoint_every"]))
-    evaluation = EvalCallback(run_dir, envs.evaluate, int(cfg["eval_every"]))
+    checkpoint = CheckpointCallback(run_dir, cfg.checkpoint_every)
+    evaluation = EvalCallback(run_dir, envs.evaluate, cfg.eval_every)
     if not resume:  # the untrained (or pretrained) policy: the learning curve's first point, at step 0
         evaluation.evaluate(model)
     if remaining > 0:
-        if cfg["env"]["sim"] != "mujoco":
+        if cfg.sim != "mujoco":
             print(f"timing: {estimate_wall_time(model, envs, cfg, remaining)}", flush=True)
         try:
             model.learn(total_timesteps=remaining, reset_num_timesteps=not resume, tb_log_name="sac",
@@ -313,12 +310,12 @@ def main(argv: list[str] | None = None) -> int:
         if args.resume is not None:
             run_dir = args.resume
             config = resume_hosting(run_dir, resume_config(run_dir, args.total_steps), args.hosting)
-            final = train(run_dir, config, resume=True)
+            final = train(run_dir, RunConfig.from_dict(config, f"{run_dir}/config.yaml"), resume=True)
         else:
             cfg = resolve_config(args)
-            cfg["env"] = check_fidelity(cfg["env"])
+            cfg = replace(cfg, env=check_fidelity(cfg.env))
             run_dir = args.out or default_out(cfg)
-            start_run(run_dir, cfg)
+            start_run(run_dir, cfg.to_dict())
             final = train(run_dir, cfg, resume=False)
     except RunError as err:
         print(f"error: {err}", file=sys.stderr)

@@ -35,13 +35,14 @@ import hashlib
 import math
 import sys
 import time
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from pathlib import Path
 
 import numpy as np
 
 from fidelity.cli import add_fidelity_args, fidelity_options
 from models.controller import ControllerError, check_spaces
+from training.config import RunConfig
 from training.env import action_space, observation_space
 from training.pretrain import check_fidelity, load_presets, preset_config, train
 from training.runs import RunError, latest_checkpoint, read_config, resume_config, start_run
@@ -146,7 +147,7 @@ def parse_args(argv: list[str] | None) -> argparse.Namespace:
     return ns
 
 
-def resolve_config(args: argparse.Namespace, init: Init, init_data: dict) -> dict:
+def resolve_config(args: argparse.Namespace, init: Init, init_data: dict) -> RunConfig:
     """Preset, --config, flags, and the provenance of the pretrained policy."""
     cfg, overrides = preset_config(args.preset, args.config, args.total_steps, args.n_envs)
     if "net_arch" not in overrides:  # the pretrained networks, unless the config names others
@@ -162,12 +163,13 @@ def resolve_config(args: argparse.Namespace, init: Init, init_data: dict) -> dic
         "learning_rate": args.learning_rate or float(init_data["learning_rate"]), "ent_coef": args.ent_coef,
     }
     host = hosting(args.sim, int(cfg["n_envs"]), args)
-    return {"preset": args.preset, "seed": args.seed, "device": args.device,
-            "env": {"sim": args.sim, **fidelity_options(args)}, **cfg, "workers": host and host.config(),
-            "finetune": provenance, "versions": versions()}
+    return RunConfig.from_dict({"preset": args.preset, "seed": args.seed, "device": args.device,
+                                "env": {"sim": args.sim, **fidelity_options(args)}, **cfg,
+                                "workers": host and host.config(), "finetune": provenance,
+                                "versions": versions()})
 
 
-def check_init(init: Init, init_data: dict, cfg: dict) -> None:
+def check_init(init: Init, init_data: dict, cfg: RunConfig) -> None:
     """Refuse a policy that does not fit: other spaces, or another network than --config names."""
     try:
         check_spaces(str(init.model), init_data["observation_space"], init_data["action_space"],
@@ -175,9 +177,9 @@ def check_init(init: Init, init_data: dict, cfg: dict) -> None:
     except ControllerError as err:
         raise RunError(str(err)) from err
     net = list(init_data.get("policy_kwargs", {}).get("net_arch", []))
-    if net != list(cfg["net_arch"]):
+    if net != cfg.net_arch:
         raise RunError(f"--init {init.model} has hidden layers {net}, but this run's config asks for "
-                       f"{list(cfg['net_arch'])}; fine-tuning keeps the pretrained networks: set net_arch: "
+                       f"{cfg.net_arch}; fine-tuning keeps the pretrained networks: set net_arch: "
                        f"{net} in --config, or pretrain with the network you want")
 
 
@@ -212,19 +214,18 @@ def carried_transitions(init: Init, choice: str | float, seed: int) -> dict | No
 def model_factory(init: Init, carried: dict | None):
     """`new_model(cfg, venv, run_dir)` for training.pretrain.train: the pretrained SAC, set up for the run."""
 
-    def new_model(cfg: dict, venv, run_dir: Path) -> FinetuneSAC:
-        sac, options = cfg["sac"], cfg["finetune"]
+    def new_model(cfg: RunConfig, venv, run_dir: Path) -> FinetuneSAC:
+        sac, options = cfg.sac, cfg.finetune
         n_carried = 0 if carried is None else len(carried["rewards"])
-        starts = 0 if n_carried >= int(sac["batch_size"]) else int(sac["batch_size"])
-        settings = {key: sac[key] for key in ("batch_size", "gamma", "tau", "train_freq", "gradient_steps",
-                                               "target_entropy")}
+        starts = 0 if n_carried >= sac.batch_size else sac.batch_size
+        settings = {key: getattr(sac, key) for key in ("batch_size", "gamma", "tau", "train_freq",
+                                                        "gradient_steps", "target_entropy")}
         model = FinetuneSAC.from_pretrained(
-            init.model, venv, device=cfg["device"], seed=int(cfg["seed"]),
-            tensorboard_log=str(run_dir / "tb"), settings=settings,
-            buffer_size=int(sac["buffer_size"]) + n_carried, learning_starts=starts,
-            learning_rate=options["learning_rate"], ent_coef=options["ent_coef"],
-            actor_starts=starts + int(options["critic_warmup"]),
-            anchor_weight=float(options["anchor_weight"]), anchor_steps=int(options["anchor_steps"]))
+            init.model, venv, device=cfg.device, seed=cfg.seed, tensorboard_log=str(run_dir / "tb"),
+            settings=settings, buffer_size=sac.buffer_size + n_carried, learning_starts=starts,
+            learning_rate=options.learning_rate, ent_coef=options.ent_coef,
+            actor_starts=starts + options.critic_warmup, anchor_weight=options.anchor_weight,
+            anchor_steps=options.anchor_steps)
         if carried is not None:
             print(f"carried {replay.fill(model.replay_buffer, carried)} pretraining transitions over")
         return model
@@ -232,9 +233,9 @@ def model_factory(init: Init, carried: dict | None):
     return new_model
 
 
-def default_out(cfg: dict) -> Path:
+def default_out(cfg: RunConfig) -> Path:
     stamp = time.strftime("%Y%m%d-%H%M%S")
-    parts = (stamp, cfg["env"]["sim"], cfg["env"].get("resolution"), f"s{cfg['seed']}")
+    parts = (stamp, cfg.sim, cfg.env.get("resolution"), f"s{cfg.seed}")
     name = "_".join(str(part) for part in parts if part is not None)
     return Path("runs/finetune") / name
 
@@ -244,16 +245,17 @@ def main(argv: list[str] | None = None) -> int:
     try:
         if args.resume is not None:
             config = resume_hosting(args.resume, resume_config(args.resume, args.total_steps), args)
-            final = train(args.resume, config, resume=True, algorithm=FinetuneSAC)
+            final = train(args.resume, RunConfig.from_dict(config, f"{args.resume}/config.yaml"), resume=True,
+                          algorithm=FinetuneSAC)
         else:
             init = Init.find(args.init)
             init_data = read_init(init)
             cfg = resolve_config(args, init, init_data)
             check_init(init, init_data, cfg)
             carried = carried_transitions(init, args.buffer, args.seed)
-            cfg["env"] = check_fidelity(cfg["env"])
+            cfg = replace(cfg, env=check_fidelity(cfg.env))
             run_dir = args.out or default_out(cfg)
-            start_run(run_dir, cfg)
+            start_run(run_dir, cfg.to_dict())
             final = train(run_dir, cfg, resume=False, new_model=model_factory(init, carried),
                           algorithm=FinetuneSAC)
     except RunError as err:

@@ -1,4 +1,6 @@
-"""Boundary specification of the LBM box and the Taichi rules that apply it (lattice units).
+"""Boundary specification of the LBM box (lattice units): the face kinds, which face decides where faces
+meet, the static tables the streaming uses, and the sponge profile. The rule of each kind is applied in
+streaming.py (`Streaming._rule`, the free-slip reflection in `_stream_slip`), the sponge in the collision.
 
 Each of the 2*dim faces ("x-", "x+", "y-", "y+", "z-", "z+") has a `Face`:
 

@@ -29,8 +29,8 @@ import numpy as np
 import taichi as ti
 
 from fidelity.lbm import runtime
+from fidelity.lbm.boxes import box_line, box_lines
 from fidelity.lbm.geometry import MarkerSet
-from fidelity.lbm.stepper import box_line, box_lines
 
 KERNEL_WIDTH = {"roma3": 3, "peskin4": 4}  # support in cells per direction
 
@@ -263,7 +263,7 @@ class ImmersedBoundary:
 
     @ti.func
     def _clear_box(self, box: ti.template()):
-        """Zero the force field in the box [box[:dim], box[dim:]) (cells; walked as in stepper.box_lines)."""
+        """Zero the force field in the box [box[:dim], box[dim:]) (cells; walked as in boxes.box_lines)."""
         for t in range(box_lines(box, 0, self.dim)):
             x, y, z0, z1 = box_line(box, 0, self.dim, self.dim, t)
             for z in range(z0, z1):

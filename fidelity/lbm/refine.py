@@ -46,6 +46,17 @@ import taichi as ti
 
 from fidelity.lbm import boundary as bc
 from fidelity.lbm import stepper as st
+from fidelity.lbm.boxes import (
+    B_HI,
+    B_LO,
+    B_OFF,
+    B_STRIDE,
+    N_BPARAMS,
+    box_lines,
+    hollow_box,
+    hollow_cell,
+    hollow_line,
+)
 from fidelity.lbm.collision import les_tau, n_moments, stress_norm
 from fidelity.lbm.solver import LBMDivergenceError, LBMSolver
 
@@ -163,7 +174,7 @@ class RefinedLBM:
                     lo[a] = max(2 * int(child.span[a]) - int(move[a]) - 1, 0)
                 else:
                     hi[a] = min(int(-move[a]) + 2, hi[a])
-                self._prolong(k, child.new, child.new, 0.0, st.hollow_box(lo, hi))
+                self._prolong(k, child.new, child.new, 0.0, hollow_box(lo, hi))
         self.sync()
         self.timing["interface"] += time.perf_counter() - t0
 
@@ -183,7 +194,7 @@ class RefinedLBM:
         coarse flow). The parent's state there is that its next step collides."""
         child = self.levels[k]
         self.levels[k - 1].solver.read_state(child.boxes["parent_patch"], child.new)
-        self._prolong(k, child.new, child.new, 0.0, st.hollow_box((0,) * self.dim, 2 * child.span + 1))
+        self._prolong(k, child.new, child.new, 0.0, hollow_box((0,) * self.dim, 2 * child.span + 1))
 
     def restrict_all(self, k: int) -> None:
         """Restrict every parent node strictly inside level k's interface from level k."""
@@ -230,15 +241,15 @@ class RefinedLBM:
         `covered_child` walk the coinciding child nodes."""
         lo, hi, outer = np.asarray(child.lo), np.asarray(child.hi), 2 * child.span + 1
         inner = np.ones(self.dim, np.int64)
-        boxes = {"ring": st.hollow_box((0,) * self.dim, outer, inner, outer - 1),
-                 "ring_x": st.hollow_box((0, *inner[1:]), (outer[0], *(outer[1:] - 1)), inner, outer - 1),
-                 "parent_ring": st.hollow_box(lo - 1, hi + 2, lo + 1, hi),
-                 "parent_patch": st.hollow_box(lo - 1, hi + 2),
-                 "shell": st.hollow_box(lo + 1, hi, lo + 2, hi - 1),
-                 "covered": st.hollow_box(lo + 1, hi), "lo": lo.astype(np.int32)}
+        boxes = {"ring": hollow_box((0,) * self.dim, outer, inner, outer - 1),
+                 "ring_x": hollow_box((0, *inner[1:]), (outer[0], *(outer[1:] - 1)), inner, outer - 1),
+                 "parent_ring": hollow_box(lo - 1, hi + 2, lo + 1, hi),
+                 "parent_patch": hollow_box(lo - 1, hi + 2),
+                 "shell": hollow_box(lo + 1, hi, lo + 2, hi - 1),
+                 "covered": hollow_box(lo + 1, hi), "lo": lo.astype(np.int32)}
         for name in ("shell", "covered"):  # the same parent nodes, as the coinciding child nodes 2 (X - lo)
             fine = boxes[name].copy()
-            fine[st.B_OFF: st.B_OFF + self.dim], fine[st.B_STRIDE] = -2 * lo, 2
+            fine[B_OFF: B_OFF + self.dim], fine[B_STRIDE] = -2 * lo, 2
             boxes[name + "_child"] = fine
         return boxes
 
@@ -369,11 +380,11 @@ class _Transfer:
         """fine[TRANSFER, m] for the nodes m of the hollow box: the coarse state (1 - alpha) slot s0 +
         alpha slot s1 at coarse coordinates lo + m / 2 (cubic weights on odd m), rescaled to the fine
         level."""
-        for t in range(st.box_lines(box, st.B_LO, st.B_HI)):
-            bv = ti.Vector([box[j] for j in ti.static(range(st.N_BPARAMS))], dt=ti.i32)
-            x, y, z0, z1, z2, n = st.hollow_line(bv, self.dim, t)
+        for t in range(box_lines(box, B_LO, B_HI)):
+            bv = ti.Vector([box[j] for j in ti.static(range(N_BPARAMS))], dt=ti.i32)
+            x, y, z0, z1, z2, n = hollow_line(bv, self.dim, t)
             for s in range(n):
-                m = st.hollow_cell(bv, self.dim, x, y, z0, z1, z2, s)
+                m = hollow_cell(bv, self.dim, x, y, z0, z1, z2, s)
                 # per axis: a coinciding node (m even) reads its parent node (tap 1), a midpoint the 4
                 # around it (taps 0..3 at offsets -1..2); the taps are unrolled, no run-time division
                 odd = [m[a] % 2 == 1 for a in ti.static(range(self.dim))]
@@ -399,11 +410,11 @@ class _Transfer:
                  lo: ti.types.ndarray(), tau0_f: ti.f32, tau0_c: ti.f32, les_coef: ti.f32):
         """coarse[TRANSFER, X] for the coarse nodes X of the hollow box: the fine state at the coinciding
         node 2 (X - lo), rescaled to the coarse level."""
-        for t in range(st.box_lines(box, st.B_LO, st.B_HI)):
-            bv = ti.Vector([box[j] for j in ti.static(range(st.N_BPARAMS))], dt=ti.i32)
-            x, y, z0, z1, z2, n = st.hollow_line(bv, self.dim, t)
+        for t in range(box_lines(box, B_LO, B_HI)):
+            bv = ti.Vector([box[j] for j in ti.static(range(N_BPARAMS))], dt=ti.i32)
+            x, y, z0, z1, z2, n = hollow_line(bv, self.dim, t)
             for s in range(n):
-                X = st.hollow_cell(bv, self.dim, x, y, z0, z1, z2, s)
+                X = hollow_cell(bv, self.dim, x, y, z0, z1, z2, s)
                 m = [2 * (X[a] - lo[a]) for a in ti.static(range(self.dim))]
                 state = fine[ti.Vector([TRANSFER] + m)]
                 coarse[ti.Vector([TRANSFER] + X)] = self._rescale(state, tau0_f, tau0_c, les_coef, 2.0)

@@ -65,8 +65,8 @@ import taichi as ti
 
 from fidelity.lbm import runtime
 from fidelity.lbm import shapes as sh
-from fidelity.lbm import stepper as st
 from fidelity.lbm.lattice import equilibrium_one
+from fidelity.lbm.layout import N_IPARAMS
 
 SOLID, BAND, UNCOVERED, SWEPT, COVERED, CODE_BITS = 1, 2, 4, 8, 16, 5
 BAND_WIDTH = 2.0  # cells: fluid nodes with phi below this test their links (|grad phi| <~ 1.2, links <= 1.5)
@@ -115,7 +115,7 @@ class SharpBoundary:
         self.refs = ti.field(ti.f32, (self.n_parts, 3))
         self.box = ti.field(ti.i32, 6)  # cells [lo, hi) the pieces may touch
         self.n_pieces = ti.field(ti.i32, ())
-        self.ip = ti.field(ti.i32, st.N_IPARAMS)  # the solver's grid sizes (nb, n1, n2)
+        self.ip = ti.field(ti.i32, N_IPARAMS)  # the solver's grid sizes (nb, n1, n2)
         self.ip.from_numpy(solver._ip)
         self.w = ti.field(ti.f32, q)
         self.w.from_numpy(self.lattice.w.astype(np.float32))

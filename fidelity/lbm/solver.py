@@ -2,7 +2,7 @@
 
 Everything here is in lattice units (dx = dt = 1, reference density 1); see units.py for SI conversion.
 Natural indexing (x, y[, z]) is used for every public field and array: cell (i, j[, k]) sits at
-coordinate (i, j[, k]). The populations live in the lane layout described in stepper.py, streamed in
+coordinate (i, j[, k]). The populations live in the lane layout described in layout.py, streamed in
 place (AA pattern) where the faces allow it, else between two lattices (`streaming`); a solver's
 internal fields come from a pool (storage.py), so a new solver of a configuration already compiled
 (any grid size that fits, any tau or C) reuses the kernels of a garbage-collected one.
@@ -19,7 +19,7 @@ import numpy as np
 import taichi as ti
 
 from fidelity.lbm import boundary as bc
-from fidelity.lbm import runtime, storage
+from fidelity.lbm import boxes, layout, runtime, storage
 from fidelity.lbm import stepper as st
 from fidelity.lbm.collision import check_operator, n_moments
 from fidelity.lbm.lattice import get_lattice
@@ -31,7 +31,7 @@ class LBMDivergenceError(RuntimeError):
 
 def to_lanes(a: np.ndarray, lanes: int) -> np.ndarray:
     """(C, nx, *rest) natural layout -> (C, nb * prod(rest), lanes) lane layout: lane l of block b holds
-    x = l * nb + b, nb = nx / lanes (stepper.py)."""
+    x = l * nb + b, nb = nx / lanes (layout.py)."""
     c, nx, rest = a.shape[0], a.shape[1], a.shape[2:]
     return np.moveaxis(a.reshape((c, lanes, nx // lanes) + rest), 1, -1).reshape(c, -1, lanes)
 
@@ -125,20 +125,20 @@ class LBMSolver:
         self._stat = ti.ndarray(ti.f32, shape=(1,))
         # integer parameters (sizes, moments box, force box): a numpy array passed straight to the kernels
         # (cheaper than re-uploading a Taichi ndarray when a box changes)
-        self._ip = np.zeros(st.N_IPARAMS, np.int32)
+        self._ip = np.zeros(layout.N_IPARAMS, np.int32)
         self._ip[: 1 + len(self.rest)] = (self.nb,) + self.rest
-        self._ip[st.I_N2] = self.rest[1] if dim == 3 else 1
-        self._fp = ti.ndarray(ti.f32, shape=(st.N_FPARAMS,))
-        fp = np.zeros(st.N_FPARAMS, np.float32)
-        fp[[st.F_TAU, st.F_SMAG, st.F_SPONGE]] = (self.tau, st.smagorinsky_coefficient(self.smagorinsky),
-                                                  self.boundaries.sponge_strength)
-        fp[st.F_BODY: st.F_BODY + dim] = self.body_force or (0.0,) * dim
+        self._ip[layout.I_N2] = self.rest[1] if dim == 3 else 1
+        self._fp = ti.ndarray(ti.f32, shape=(layout.N_FPARAMS,))
+        fp = np.zeros(layout.N_FPARAMS, np.float32)
+        fp[[layout.F_TAU, layout.F_SMAG, layout.F_SPONGE]] = (
+            self.tau, st.smagorinsky_coefficient(self.smagorinsky), self.boundaries.sponge_strength)
+        fp[layout.F_BODY: layout.F_BODY + dim] = self.body_force or (0.0,) * dim
         self._fp.from_numpy(fp)
         self._gathered = None  # force box currently copied into the lane-layout force array
         self.force_box = (tuple([0] * dim), shape)
         self.steps = 0
         self._p = 0  # array read by the next step
-        self._phase = st.STREAMED  # in place: phase of array p (stepper.py); two-lattice: always STREAMED
+        self._phase = layout.STREAMED  # in place: phase of array p (layout.py); two-lattice: always STREAMED
         for name, face in zip(bc.face_names(dim), self.faces, strict=True):
             if face.moving:
                 self.set_wall_velocity(name, face.velocity or (0.0,) * dim)
@@ -177,7 +177,7 @@ class LBMSolver:
         the populations the next step() will collide."""
         box = self._box((lo, hi))
         if all(h > low for low, h in zip(*box, strict=True)):
-            self._set_box(st.I_LO, st.I_HI, box)
+            self._set_box(layout.I_LO, layout.I_HI, box)
             self._stepper.box_moments(self._f, self._wall, self.rho, self.vel, self._ip, self._p, self._phase,
                                       self._off_faces(*box))
 
@@ -189,10 +189,10 @@ class LBMSolver:
 
     def read_state(self, box: np.ndarray, slot: int) -> None:
         """state[slot, pos] = (drho, u, Pi) of the populations the next step collides, without force, at
-        the cells pos of the hollow box `box` (stepper.hollow_box)."""
-        d = self.dim
-        lo = box[st.B_OFF: st.B_OFF + d] + box[st.B_STRIDE] * box[st.B_LO: st.B_LO + d]
-        hi = box[st.B_OFF: st.B_OFF + d] + box[st.B_STRIDE] * (box[st.B_HI: st.B_HI + d] - 1) + 1
+        the cells pos of the hollow box `box` (boxes.hollow_box)."""
+        d, off, stride = self.dim, box[boxes.B_OFF: boxes.B_OFF + self.dim], box[boxes.B_STRIDE]
+        lo = off + stride * box[boxes.B_LO: boxes.B_LO + d]
+        hi = off + stride * (box[boxes.B_HI: boxes.B_HI + d] - 1) + 1
         self._stepper.read_state(self._f, self._wall, self.state, self._ip, box, self._p, self._phase, slot,
                                  self._off_faces(lo, hi))
 
@@ -217,7 +217,7 @@ class LBMSolver:
             raise ValueError(f"body_force needs {self.dim} components, got {body_force}")
         self.body_force = force
         fp = self._fp.to_numpy()
-        fp[st.F_BODY: st.F_BODY + self.dim] = force
+        fp[layout.F_BODY: layout.F_BODY + self.dim] = force
         self._fp.from_numpy(fp)
 
     def initialize(self, rho: np.ndarray | float = 1.0, vel: np.ndarray | None = None) -> None:
@@ -235,7 +235,7 @@ class LBMSolver:
                             self._stored_shape())
         if not self.inplace:
             g = stored[(slice(None),) + self._inner()]
-        elif self._phase == st.SWAPPED:  # post_k(x) in slot opp(k) of x
+        elif self._phase == layout.SWAPPED:  # post_k(x) in slot opp(k) of x
             g = stored[(self.lattice.opposite,) + self._inner()]
         else:  # post_k(x) in slot k of x + c_k: the neighbour, the ghost beyond a wall, or wrapped
             g = np.stack([self._located(stored[k], self.lattice.c[k]) for k in range(self.lattice.q)])
@@ -249,7 +249,7 @@ class LBMSolver:
             raise ValueError(f"populations must have shape {(q,) + self.shape}, got {f.shape}")
         g = f - self.lattice.w.reshape((-1,) + (1,) * self.dim)
         if self.inplace:
-            g, self._phase = g[self.lattice.opposite], st.SWAPPED
+            g, self._phase = g[self.lattice.opposite], layout.SWAPPED
         ghosted = np.zeros((q,) + self._stored_shape())
         ghosted[(slice(None),) + self._inner()] = g
         full = np.zeros((2, q, self._f.shape[2], self.L), dtype=np.float32)
@@ -367,9 +367,9 @@ class LBMSolver:
         empty = ((0,) * self.dim,) * 2
         box = self._box(self.force_box) if self.force_box is not None else empty
         last = self._gathered if self._gathered not in (None, box) else empty  # a copy overwrites its box
-        self._set_box(st.I_GLO, st.I_GHI, last)
-        self._set_box(st.I_FLO, st.I_FHI, box)
-        if self._ip[st.I_FLO:].any():
+        self._set_box(layout.I_GLO, layout.I_GHI, last)
+        self._set_box(layout.I_FLO, layout.I_FHI, box)
+        if self._ip[layout.I_FLO:].any():
             self._stepper.gather_force(self.force, self._fl, self._ip)
         self._gathered = box
 

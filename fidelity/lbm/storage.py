@@ -21,7 +21,7 @@ _POOL: dict[tuple, list["Storage"]] = {}
 
 
 def ghost_layers(faces: list, dim: int) -> list[int]:
-    """Ghost cells on each side of each axis in the population layout (stepper.py): one beyond the faces
+    """Ghost cells on each side of each axis in the population layout (layout.py): one beyond the faces
     of a non-periodic y/z axis, none in x (it wraps in the lanes) or along periodic axes."""
     return [int(a > 0 and faces[2 * a].kind != "periodic") for a in range(dim)]
 

@@ -5,8 +5,9 @@ import pytest
 
 from fidelity.lbm import boundary as bc
 from fidelity.lbm import runtime
-from fidelity.lbm import stepper as st
+from fidelity.lbm.boxes import hollow_box
 from fidelity.lbm.cases import load_all
+from fidelity.lbm.layout import STREAMED, SWAPPED
 from fidelity.lbm.refine import RefinedLBM, round_patch
 from fidelity.lbm.solver import LBMSolver
 
@@ -40,11 +41,11 @@ def test_state_read_and_write_make_one_step(shape):
     stepped, transferred = _solver(shape), _solver(shape)
     for s in (stepped, transferred):
         s.initialize(rho, vel)
-    box = st.hollow_box((0,) * dim, shape)
+    box = hollow_box((0,) * dim, shape)
     inner_lo, inner_hi = (2,) * dim, tuple(n - 2 for n in shape)
-    hollow = st.hollow_box((1,) * dim, tuple(n - 1 for n in shape), inner_lo, inner_hi)
+    hollow = hollow_box((1,) * dim, tuple(n - 1 for n in shape), inner_lo, inner_hi)
     inside = (slice(None),) + tuple(slice(a + 1, b - 1) for a, b in zip(inner_lo, inner_hi, strict=True))
-    for phase in (st.SWAPPED, st.STREAMED):
+    for phase in (SWAPPED, STREAMED):
         assert transferred._phase == phase
         stepped.step()
         transferred.read_state(box, 1)
@@ -60,7 +61,7 @@ def test_state_read_and_write_make_one_step(shape):
         transferred.write_state_faces(shape[0] - 1, 1)
         lanes = transferred.populations()
         transferred.set_populations(before)
-        faces = st.hollow_box((0,) * dim, (shape[0] - 1,) + shape[1:], (0,) + (1,) * (dim - 1),
+        faces = hollow_box((0,) * dim, (shape[0] - 1,) + shape[1:], (0,) + (1,) * (dim - 1),
                               (shape[0] - 1,) + tuple(n - 1 for n in shape[1:]))
         transferred.write_state(faces, 1)
         np.testing.assert_allclose(lanes, transferred.populations(), atol=1e-7)
@@ -76,7 +77,7 @@ def test_state_read_and_write_make_one_step(shape):
         assert np.abs(after - before).max() > 1e-6  # the shell did change
         transferred.set_populations(stepped.populations())  # in phase SWAPPED again
         for s in (stepped, transferred):
-            s.step(1 if phase == st.SWAPPED else 2)
+            s.step(1 if phase == SWAPPED else 2)
 
 
 def test_uniform_flow_passes_the_interface_unchanged():

@@ -24,6 +24,7 @@ from pathlib import Path
 import numpy as np
 
 from evaluation.cli import UsageError, check_out_dir, fail, make_env
+from evaluation.metrics import forward_speed_bl_s
 from fidelity.body import BODY_LENGTH
 from fidelity.cli import add_fidelity_args, fidelity_options, pin_body
 from models.controller import Controller
@@ -50,11 +51,10 @@ class BangBang(Controller):
 def stroke_figures(env, switch: float) -> dict:
     """One bang-bang episode from rest at heading 0: its goal-free agility figures (BL/s, BL/s², deg/s)."""
     traj = run_episode(env, BangBang(switch, env.unwrapped.physics.control_dt), 0.0, 0.0, seed=0).trajectory
-    forward = np.stack([np.cos(traj.heading), np.sin(traj.heading)], axis=1)
     accel = np.gradient(traj.com_vel, traj.time, axis=0)
     return {"switch_s": switch,
             "max_speed_bl_s": float(np.linalg.norm(traj.com_vel, axis=1).max() / BODY_LENGTH),
-            "max_forward_speed_bl_s": float(np.einsum("ij,ij->i", traj.com_vel, forward).max() / BODY_LENGTH),
+            "max_forward_speed_bl_s": float(forward_speed_bl_s(traj, BODY_LENGTH).max()),
             "max_accel_bl_s2": float(np.linalg.norm(accel, axis=1).max() / BODY_LENGTH),
             "max_yaw_rate_deg_s": float(np.degrees(np.abs(traj.yaw_rate).max()))}
 

@@ -6,6 +6,7 @@ hosting, not the fluid, is under test; a local Ray instance on loopback)."""
 import argparse
 import os
 import signal
+import time
 
 import numpy as np
 import pytest
@@ -91,12 +92,26 @@ def test_local_workers_step_in_lockstep_evaluate_as_one_process_and_stop_on_a_de
     assert not any(p.is_alive() for p in workers.processes)
 
 
+def kill_and_wait(actor, deadline_s: float = 60.0) -> None:
+    """Kill a Ray actor and return once it is dead: ray.kill only sends the signal, and a call made at
+    once can still reach the live actor (CI saw one step succeed after the kill)."""
+    ray.kill(actor)
+    end = time.monotonic() + deadline_s
+    while time.monotonic() < end:
+        try:
+            ray.get(actor.spaces.remote(), timeout=deadline_s)
+        except ray.exceptions.RayActorError:
+            return
+        time.sleep(0.1)
+    raise AssertionError(f"the killed Ray actor still answered after {deadline_s:g} s")
+
+
 def test_ray_actors_step_in_lockstep_and_a_killed_one_stops_with_a_clear_error(local_ray):
     reference = in_process(2)
     workers = make_workers(MUJOCO, 2, SEED, Hosting("local", threads=1, timeout_s=120))
     try:
         lockstep(reference, workers)
-        ray.kill(workers.actors[1])
+        kill_and_wait(workers.actors[1])
         with pytest.raises(WorkerError, match="a Ray worker died during the step"):
             workers.step(np.zeros((2, 5), np.float32))
     finally:

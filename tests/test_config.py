@@ -11,6 +11,7 @@ import yaml
 from training.config import RunConfig
 from training.pretrain import load_presets
 from training.runs import RunError
+from training.task import RewardWeights
 
 ROOT = Path(__file__).resolve().parents[1]
 RUNS = sorted((ROOT / "docs" / "results").glob("*/config.yaml"))
@@ -30,13 +31,17 @@ def test_every_preset_is_a_run_config(name):
 
 @pytest.mark.parametrize("path", RUNS, ids=lambda p: p.parent.name)
 def test_committed_runs_read_and_write_back(path):
-    """Runs written before a field existed read with the behaviour they ran with (no anchor, no workers)."""
+    """Runs written before a field existed read with the behaviour they ran with (no anchor, no workers,
+    the paper's reward)."""
     data = yaml.safe_load(path.read_text())
     config = RunConfig.from_dict(data, str(path))
     back = config.to_dict()
     if config.finetune is not None and "anchor_weight" not in data["finetune"]:
         assert (config.finetune.anchor_weight, config.finetune.anchor_steps) == (0.0, 0)
         back["finetune"] = {k: v for k, v in back["finetune"].items() if not k.startswith("anchor_")}
+    if "reward" not in data:  # runs before the lateral term: the paper's weights
+        assert config.reward == RewardWeights()
+        del back["reward"]
     assert {k: v for k, v in back.items() if k in data or v is not None} == data
 
 

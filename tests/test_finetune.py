@@ -10,8 +10,10 @@ import yaml
 from stable_baselines3 import SAC
 from stable_baselines3.common.buffers import ReplayBuffer
 
+from training.config import RunConfig
 from training.env import action_space, observation_space
 from training.pretrain import main as pretrain
+from training.pretrain import make_envs
 from transfer import replay
 from transfer.finetune import main as finetune
 from transfer.finetune_sac import FinetuneSAC
@@ -179,3 +181,26 @@ def test_the_anchor_holds_the_actor_near_the_pretrained_one_and_survives_a_resum
         assert "anchor policy" in capsys.readouterr().err
     finally:
         moved.rename(pretrained / "model.zip")
+
+
+def test_a_fine_tune_keeps_its_pretrains_reward_unless_its_config_names_one(tmp_path, pretrained):
+    """The lateral term (training.task, w4) is recorded, reaches the run's envs, and a fine-tune from that
+    run keeps it."""
+    def run(init, name, reward=None):
+        doc = {"total_steps": 40, "n_envs": 1, "eval_every": 40, "eval_directions": 1, "checkpoint_every": 40,
+               "sac": {"batch_size": 16}, **({"reward": reward} if reward is not None else {})}
+        out = tmp_path / name
+        assert finetune(["--init", str(init), "--sim", "mujoco", "--config", str(write_yaml(
+            tmp_path / f"{name}.yaml", doc)), "--out", str(out)]) == 0
+        return yaml.safe_load((out / "config.yaml").read_text())["reward"], out
+
+    paper, _ = run(pretrained, "paper")
+    lateral, lateral_run = run(pretrained, "lateral", {"w4": 10.0})
+    assert paper["w4"] == 0.0 and lateral == {**paper, "w4": 10.0}
+    envs = make_envs(RunConfig.from_dict(yaml.safe_load((lateral_run / "config.yaml").read_text())), 0)
+    try:  # the run's training and evaluation envs pay the term
+        assert {e.unwrapped.task.config.weights.w4 for e in (*envs.venv.envs, envs.eval_env)} == {10.0}
+    finally:
+        envs.close()
+    assert run(lateral_run, "inherited")[0] == lateral
+    assert run(lateral_run, "named", {"w4": 0.0})[0] == paper

@@ -43,6 +43,16 @@ def test_stage_switch_on_sign_change_then_velocity_reward():
     assert reward == pytest.approx(W.w2 * v @ p)
 
 
+def test_the_lateral_term_takes_the_speed_across_the_goal_from_stage_two_only():
+    task = FastStartTask(TaskConfig(weights=RewardWeights(w4=4.0)))
+    task.reset_episode(state(heading=0.0), escape_direction=0.0)  # goal +x, the head on it: phi = 0
+    _, terms = task.update(state(heading=0.1, vel=(0.0, 0.5)))  # phi -0.1, Stage I: no velocity term
+    assert terms["stage"] == 1 and terms["r_accel"] == 0.0
+    task.update(state(heading=-0.1))  # phi -0.1 -> 0.1 crosses the goal: Stage II from the next step
+    _, terms = task.update(state(heading=-0.1, vel=(0.3, -0.4)))
+    assert terms["stage"] == 2 and terms["r_accel"] == pytest.approx(W.w2 * 0.3 - 4.0 * 0.4)
+
+
 def test_wrap_across_pi_is_not_a_crossing():
     task = FastStartTask()
     task.reset_episode(state(heading=0.0), escape_direction=math.pi - 0.05)  # target behind the fish

@@ -14,6 +14,7 @@ import typing
 from dataclasses import dataclass, field
 
 from training.runs import RunError
+from training.task import RewardWeights
 
 
 @dataclass(frozen=True)
@@ -67,6 +68,7 @@ class RunConfig:
     eval_every: int  # env steps between deterministic evaluations (eval.csv)
     eval_directions: int  # escape directions per evaluation, evenly spaced over [-180, 180) deg
     checkpoint_every: int  # env steps between checkpoints (model + replay buffer)
+    reward: RewardWeights = field(default_factory=RewardWeights)  # runs before it had the paper's weights
     workers: dict | None = None  # training.workers.Hosting.config(); None: the envs step in-process
     finetune: FinetuneOptions | None = None
     versions: dict = field(default_factory=dict)  # training.versions at the start

@@ -23,6 +23,8 @@ paper:
   eval_every: 10000             # env steps between deterministic evaluations
   eval_directions: 12           # escape directions, evenly spaced over [-180, 180) deg
   checkpoint_every: 50000       # env steps between checkpoints (model + replay buffer)
+  reward: &paper_reward        # Eqs. 1-4 (training.task.RewardWeights); w4, the lateral term, is ours
+    {w0: 0.005, w1: 5.0, w2: 10.0, w3: 10.0, w4: 0.0}
 
 fast:
   total_steps: 1000000
@@ -43,6 +45,7 @@ fast:
   eval_every: 10000
   eval_directions: 12
   checkpoint_every: 50000
+  reward: *paper_reward
 
 # lbm:  learning in the high fidelity (from scratch with training.pretrain --sim lbm, and the defaults of
 #       transfer.finetune): LBM samples cost seconds per episode, so one gradient step per env step, a
@@ -67,3 +70,4 @@ lbm:
   eval_every: 2000
   eval_directions: 8
   checkpoint_every: 1000
+  reward: *paper_reward

@@ -39,6 +39,7 @@ from training.runs import (
     save_model,
     start_run,
 )
+from training.task import TaskConfig
 from training.versions import versions
 from training.workers import (
     Hosting,
@@ -181,7 +182,7 @@ def make_envs(cfg: RunConfig, seed: int) -> RunEnvs:
 
     import training  # noqa: F401  (registers the env)
 
-    options, n_envs = run_env(cfg.env), cfg.n_envs
+    options, n_envs = {**run_env(cfg.env), "task": TaskConfig(weights=cfg.reward)}, cfg.n_envs
     if cfg.workers is not None:
         host = Hosting.from_config(cfg.workers)
         return RunEnvs(make_workers(options, n_envs, seed, host), cfg.eval_directions)

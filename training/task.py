@@ -6,9 +6,11 @@ Stages. Stage I (turning) rewards the reduction of the heading error phi = wrap(
 r_I = w1 (|phi_{t-1}| - |phi_t|). The fish enters Stage II (acceleration) on the first control step at
 which phi changes sign through zero (phi_t * phi_{t-1} < 0 and |phi_t| + |phi_{t-1}| < pi, so that a
 jump across +-pi behind the fish is not a crossing); that step is still rewarded as Stage I. Stage II
-rewards r_II = w2 (v . p) with v the centre-of-mass velocity (m/s) and p the unit escape direction
-(world frame). Every step pays -w0 |Jdot|^2 (rad/s), and the last step adds w3 (X_T - X_0) . p with
-X the centre-of-mass position (m).
+rewards r_II = w2 (v . p) - w4 |v - (v . p) p| with v the centre-of-mass velocity (m/s) and p the unit
+escape direction (world frame); the lateral term w4 is not the paper's (0 there and by default): it pays
+for swimming along the goal rather than across it, which the paper's steady-state direction error
+measures (docs/evaluation.md). Every step pays -w0 |Jdot|^2 (rad/s), and the last step adds
+w3 (X_T - X_0) . p with X the centre-of-mass position (m).
 
 Observation (Eq. 5): the 17 float32 values of `OBSERVATION`, one row per field (name, size, bounds,
 unit, meaning), which also gives `observe` its slices and the env its observation space.
@@ -73,12 +75,14 @@ def observation_bounds() -> tuple[np.ndarray, np.ndarray]:
 
 @dataclass(frozen=True)
 class RewardWeights:
-    """[w0, w1, w2, w3] of Eqs. 1-4 (paper: 0.005, 5, 10, 10)."""
+    """[w0, w1, w2, w3] of Eqs. 1-4 (paper: 0.005, 5, 10, 10) and the lateral weight w4 (not in the paper).
+    A run's `reward:` section in config.yaml."""
 
     w0: float = 0.005  # joint-velocity penalty, per (rad/s)^2
     w1: float = 5.0  # Stage I heading-error reduction, per rad
     w2: float = 10.0  # Stage II velocity along the escape direction, per m/s
     w3: float = 10.0  # terminal displacement along the escape direction, per m
+    w4: float = 0.0  # Stage II CoM speed across the escape direction, per m/s (paper: none)
 
 
 @dataclass(frozen=True)
@@ -129,7 +133,8 @@ class FastStartTask:
             if phi * self.phi < 0 and abs(phi) + abs(self.phi) < math.pi:
                 self.stage, self.switch_step = 2, self.steps
         else:
-            r_accel = w.w2 * float(state.com_vel @ self.p)
+            along = float(state.com_vel @ self.p)
+            r_accel = w.w2 * along - w.w4 * float(np.linalg.norm(state.com_vel - along * self.p))
         r_penalty = -w.w0 * float(state.joint_vel @ state.joint_vel)
         if self.done:
             r_terminal = w.w3 * float((state.com_pos - self.start_com) @ self.p)

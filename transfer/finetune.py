@@ -153,6 +153,8 @@ def resolve_config(args: argparse.Namespace, init: Init, init_data: dict) -> Run
     if "net_arch" not in overrides:  # the pretrained networks, unless the config names others
         cfg["net_arch"] = list(init_data.get("policy_kwargs", {}).get("net_arch", []))
     init_cfg = read_config(init.run) if init.run is not None else {}
+    if "reward" not in overrides and "reward" in init_cfg:  # the critic learned the pretrain's reward
+        cfg["reward"] = init_cfg["reward"]
     provenance = {
         "init": str(init.model), "init_sha256": hashlib.sha256(init.model.read_bytes()).hexdigest(),
         "init_run": str(init.run) if init.run is not None else None,

@@ -1,1 +1,0 @@
-../../docs/results/finetune_calib_rand_s0_refined/config.yaml

@@ -1,1 +1,0 @@
-../../docs/results/finetune_plain_s0_refined/config.yaml

@@ -13,14 +13,15 @@ DEMO_LBM ?= cpu
 DEMO_FT_STEPS ?= 1000
 DEMO_FT := $(DEMO)/finetune
 # `make results`: the paper's protocol for the shipped policies (policies/) in both fidelities, Fig. 6 and
-# docs/results.md, no training (about 55 min on 2 cores); RESULTS_TRIALS=1 for a quicker look
+# docs/results.md, no training (1 h 51 min on 2 cores with a one-core job beside them, 2026-12-24);
+# RESULTS_TRIALS=1 for a quicker look
 RESULTS_DIRECTIONS ?= 15:165:15
 RESULTS_TRIALS ?= 5
 RESULTS := docs/results
-# the LBM body the shipped fine-tunes were trained with (policies/*/provenance.yaml), for the flow figure and
-# for the resolution error bar: the controllers again at refined2, RESULTS_FINER_DIRECTIONS x 1 trial
-RESULTS_BODY := --lbm body=ib --lbm wall=no_slip --lbm coupling_intervals=1
+# the resolution error bar: the controllers again at refined2, RESULTS_FINER_DIRECTIONS x 1 trial
 RESULTS_FINER_DIRECTIONS ?= 60,150
+# the bang-bang upper bound again with the body boundary of the earlier fine-tunes (docs/results/*_refined)
+RESULTS_IB := --lbm body=ib --lbm wall=no_slip --lbm coupling_intervals=1
 # pytest worker processes: the suite's time is mostly Taichi compiling kernels, one core per process
 TEST_WORKERS ?= 2
 
@@ -59,10 +60,10 @@ demo: setup
 	@echo "  finetune/ (the policy fine-tuned in the LBM), compare/ (report.md: MuJoCo vs zero-shot vs fine-tuned)"
 
 results: setup
-	$(PY) -m transfer.compare --pretrained policies/pretrained_plain --finetuned policies/finetuned_plain_refined_ib \
+	$(PY) -m transfer.compare --pretrained policies/pretrained_plain --finetuned policies/finetuned_plain_refined \
 		--directions $(RESULTS_DIRECTIONS) --trials $(RESULTS_TRIALS) --out $(RESULTS)/protocol_plain --overwrite
 	$(PY) -m transfer.compare --pretrained policies/pretrained_calib_rand \
-		--finetuned policies/finetuned_calib_rand_refined_ib --directions $(RESULTS_DIRECTIONS) \
+		--finetuned policies/finetuned_calib_rand_refined --directions $(RESULTS_DIRECTIONS) \
 		--trials $(RESULTS_TRIALS) --out $(RESULTS)/protocol_calib_rand --overwrite
 	$(PY) -m evaluation.evaluate --controller baseline policies/pretrained_plain/model.zip --directions=-180:180:15 \
 		--trials $(RESULTS_TRIALS) --out $(RESULTS)/circle_plain --overwrite
@@ -71,13 +72,13 @@ results: setup
 		--out $(RESULTS)/circle_calib_rand --overwrite
 	$(PY) -m evaluation.bang_bang --out $(RESULTS)/bang_bang_mujoco --overwrite
 	$(PY) -m evaluation.bang_bang --sim lbm --resolution refined --out $(RESULTS)/bang_bang_lbm --overwrite
-	$(PY) -m evaluation.bang_bang --sim lbm --resolution refined $(RESULTS_BODY) --out $(RESULTS)/bang_bang_lbm_ib \
+	$(PY) -m evaluation.bang_bang --sim lbm --resolution refined $(RESULTS_IB) --out $(RESULTS)/bang_bang_lbm_ib \
 		--overwrite
-	for arm in plain calib_rand; do $(PY) -m evaluation.evaluate --sim lbm --resolution refined2 $(RESULTS_BODY) \
-		--controller baseline policies/pretrained_$$arm/model.zip policies/finetuned_$${arm}_refined_ib/model.zip \
+	for arm in plain calib_rand; do $(PY) -m evaluation.evaluate --sim lbm --resolution refined2 \
+		--controller baseline policies/pretrained_$$arm/model.zip policies/finetuned_$${arm}_refined/model.zip \
 		--directions $(RESULTS_FINER_DIRECTIONS) --trials 1 --out $(RESULTS)/finer_$$arm --overwrite || exit 1; done
-	$(PY) -m evaluation.flow_figure --controller policies/finetuned_plain_refined_ib/model.zip --direction 45 \
-		--resolution refined $(RESULTS_BODY) --out docs/figures/results_fig6_45deg.png --overwrite
+	$(PY) -m evaluation.flow_figure --controller policies/finetuned_plain_refined/model.zip --direction 45 \
+		--resolution refined --out docs/figures/results_fig6_45deg.png --overwrite
 	$(PY) -m transfer.results_page --arm plain=$(RESULTS)/protocol_plain \
 		--arm "calibrated + randomized=$(RESULTS)/protocol_calib_rand" --finer plain=$(RESULTS)/finer_plain \
 		--finer "calibrated + randomized=$(RESULTS)/finer_calib_rand" --circle plain=$(RESULTS)/circle_plain \

@@ -20,7 +20,7 @@ TINY_LBM = {"lattice": "D2Q9", "dx": 0.04, "window": [0.8, 0.8], "sponge": 0.08}
 
 
 def test_the_four_policies_of_the_two_arms_are_shipped():
-    assert [p.name for p in POLICIES] == ["finetuned_calib_rand_refined_ib", "finetuned_plain_refined_ib",
+    assert [p.name for p in POLICIES] == ["finetuned_calib_rand_refined", "finetuned_plain_refined",
                                           "pretrained_calib_rand", "pretrained_plain"]
 
 

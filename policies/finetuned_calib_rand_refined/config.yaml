@@ -1,0 +1,1 @@
+../../docs/results/finetune_calib_rand_s0_refined_sharp/config.yaml

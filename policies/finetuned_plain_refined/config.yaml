@@ -1,0 +1,1 @@
+../../docs/results/finetune_plain_s0_refined_sharp/config.yaml

@@ -1,5 +1,6 @@
 # SAC presets for `python -m training.pretrain` and `transfer.finetune`.
-# Any key can be overridden with --config FILE (same structure) or the CLI flags.
+# Any key can be overridden with --config FILE (same structure) or the CLI flags. Every preset also has
+# `reward:`, the paper's weights of training.task.RewardWeights (e.g. `reward: {w4: 10}` in --config).
 #
 # paper: Table I of the paper, one env, one gradient step per env step (~2.5-3 h for 1e6 steps on 2 cores).
 # fast:  the same SAC, but 8 envs stepped together and one gradient step per 8 env steps (0.125 updates
@@ -23,8 +24,6 @@ paper:
   eval_every: 10000             # env steps between deterministic evaluations
   eval_directions: 12           # escape directions, evenly spaced over [-180, 180) deg
   checkpoint_every: 50000       # env steps between checkpoints (model + replay buffer)
-  reward: &paper_reward        # Eqs. 1-4 (training.task.RewardWeights); w4, the lateral term, is ours
-    {w0: 0.005, w1: 5.0, w2: 10.0, w3: 10.0, w4: 0.0}
 
 fast:
   total_steps: 1000000
@@ -45,7 +44,6 @@ fast:
   eval_every: 10000
   eval_directions: 12
   checkpoint_every: 50000
-  reward: *paper_reward
 
 # lbm:  learning in the high fidelity (from scratch with training.pretrain --sim lbm, and the defaults of
 #       transfer.finetune): LBM samples cost seconds per episode, so one gradient step per env step, a
@@ -70,4 +68,3 @@ lbm:
   eval_every: 2000
   eval_directions: 8
   checkpoint_every: 1000
-  reward: *paper_reward

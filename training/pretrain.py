@@ -39,7 +39,7 @@ from training.runs import (
     save_model,
     start_run,
 )
-from training.task import TaskConfig
+from training.task import RewardWeights, TaskConfig
 from training.versions import versions
 from training.workers import (
     Hosting,
@@ -57,7 +57,9 @@ HPARAMS = Path(__file__).with_name("hparams.yaml")
 
 
 def load_presets() -> dict:
-    return yaml.safe_load(HPARAMS.read_text())
+    """hparams.yaml's presets, each with the paper's reward weights (training.task.RewardWeights)."""
+    return {name: {**preset, "reward": asdict(RewardWeights())}
+            for name, preset in yaml.safe_load(HPARAMS.read_text()).items()}
 
 
 def deep_update(base: dict, overrides: dict, where: str = "") -> dict:

@@ -361,7 +361,7 @@ class LBMFishPhysics(FishBody):
         self.fluid.initialize(1.0)
         if self.sharp is not None:
             mujoco.mj_forward(self.model, self.data)
-            self.sharp.initialize(self._pieces(0.0))
+            self.sharp.initialize(self.fish_shape.rows(*self._link_frames()))
             self.sharp.take_impulse()
         else:
             self.ib.clear()
@@ -442,7 +442,8 @@ class LBMFishPhysics(FishBody):
         if self.sharp is not None:
             coms = self.data.xipos[self._links]  # moments about each link's CoM (the fin's: the last's)
             refs = self._near_cells(self.window.to_lattice(np.concatenate([coms, coms[-1:]])))
-            return lambda t: self.sharp.apply(self._pieces(t + 0.5), refs)
+            frames = self._link_frames()
+            return lambda t: self.sharp.apply(self.fish_shape.rows(*frames, t + 0.5), refs)
         near = self.near_units
         cells = self._near_cells(self.window.to_lattice(pose.positions))
         speed = pose.velocities[:, : self.dim] * (near.dt / near.dx)
@@ -488,15 +489,16 @@ class LBMFishPhysics(FishBody):
         wrench[-1] += impulse[FIN]
         return wrench
 
-    def _pieces(self, t: float) -> np.ndarray:
-        """The fish's sharp pieces (FishShape.rows) t finest steps after the state in `data`, in the finest
-        level's cells."""
+    def _link_frames(self) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+        """The link frames of the state in `data` as FishShape.rows takes them: origins (N_LINKS, 3) in the
+        finest level's cells, yaw (N_LINKS,) rad, origin velocities in its cells per step, yaw rates in rad
+        per its step (computed once per coupling interval; the pieces of each finest step follow)."""
         near, d = self.near_units, self.data
         origin, velocity = self.link_points(np.zeros((N_LINKS, 3)))
         rot = d.xmat[self._links]
         yaw = np.arctan2(rot[:, 3], rot[:, 0])
         speed, spin = velocity[:, : self.dim] * (near.dt / near.dx), d.cvel[self._links, 2] * near.dt
-        return self.fish_shape.rows(self._near_cells(self.window.to_lattice(origin)), yaw, speed, spin, t)
+        return self._near_cells(self.window.to_lattice(origin)), yaw, speed, spin
 
     def _inertial_feedback(self) -> tuple[np.ndarray, np.ndarray]:
         """Two (N_LINKS, 6) wrenches about each link's centre of mass over the last coupling interval: the

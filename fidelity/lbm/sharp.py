@@ -57,7 +57,9 @@ lives in fields of its own, the pieces are uploaded and the sums and counts down
 (Taichi compiles the kernels once per body, about 6 s in 3-D). Cost: the classification walks the pieces'
 boxes (volume) and records per cell the pieces within BAND_WIDTH (`near`); the rest is proportional to the
 skin and tests only those pieces (phi is Lipschitz with a constant below 2 / sqrt(2), so no other piece
-reaches into a link) and the plates only from cells beside one.
+reaches into a link) and the plates only from cells beside one. Steps 4 and 5 are one loop over the band
+nodes: a node's links, its slip velocity and its bounced populations together, from its cell, phi and
+piece mask read once (20 % less time than a loop per stage over (node, link) pairs, the same bits).
 """
 
 import numpy as np
@@ -104,8 +106,6 @@ class SharpBoundary:
         self.lists = ti.field(ti.i32, (3, cap, self.dim))  # band, solid, refilled cells
         self.count = ti.field(ti.i32, 4)  # band, solid, refilled, overflow
         self.links = ti.field(ti.f32, (cap, q))  # bounced populations of the band's links
-        self.q = ti.field(ti.f32, (cap, q))  # where each link crosses the skin
-        self.hit = ti.field(ti.i32, (cap, q))  # 2 piece + (a second fluid node behind)
         self.impulse = ti.field(ti.i64, (self.n_parts, 6))
         self.sums = ti.field(ti.f64, 1 + self.dim)  # solid nodes' mass and momentum
         self.table = ti.field(ti.f32, (sh.TABLE, 2))
@@ -123,7 +123,6 @@ class SharpBoundary:
             self.slip_u = ti.Vector.field(self.dim, ti.f32, shape)
             self.slip_mean = ti.Vector.field(self.dim, ti.f32, shape)  # and the mean of its last two
             self.slip_gen = ti.field(ti.i32, shape)  # the classification that wrote them
-            self.slip_wall = ti.Vector.field(self.dim, ti.f32, cap)  # per band node, this step
         self._host = np.zeros((MAX_PIECES + self.n_parts + 1, sh.NPP), np.float32)  # one upload
         self._taken = np.zeros(self.n_parts * 6 + 4, np.int64)  # one download: impulse sums, counts
         self.gen = 1
@@ -247,10 +246,10 @@ class SharpBoundary:
         return sh.body_phi(self.par, self.table, self.n_pieces[None], p)
 
     @ti.func
-    def _near_phi(self, cell, p):
-        """(phi, piece) at p of the pieces near `cell` (classified this step): all that a link from it
-        can reach."""
-        return sh.masked_phi(self.par, self.table, self.n_pieces[None], p, self.near[cell])
+    def _near_phi(self, near, p):
+        """(phi, piece) at p of the pieces of the mask `near` (a cell's, classified this step: all that a
+        link from the cell can reach)."""
+        return sh.masked_phi(self.par, self.table, self.n_pieces[None], p, near)
 
     @ti.func
     def _phi_gradient(self, cell):
@@ -269,37 +268,34 @@ class SharpBoundary:
         return n
 
     @ti.func
-    def _slip_average(self, f: ti.template(), p, ph: ti.template(), gen, r):
-        """The r-th band node's fluid velocity for the slip wall (module doc) into slip_wall[r]: the mean
-        m_n of this step's and the last step's, plus half its change (1.5 m_n - 0.5 m_n-1); a node that was
-        not in the band at the last step (or the step before) uses this step's velocity for those."""
-        cell = self._cell(0, r)
+    def _slip_average(self, f: ti.template(), p, ph: ti.template(), gen, cell):
+        """A band node's fluid velocity for the slip wall (module doc): the mean m_n of this step's and the
+        last step's, plus half its change (1.5 m_n - 0.5 m_n-1); a node that was not in the band at the
+        last step (or the step before) uses this step's velocity for those."""
         drho, j = self._moments(f, p, ph, cell)
         u = j / (1.0 + drho)
         mean, wall = u, u
         if self.slip_gen[cell] == gen - 1:
             mean = 0.5 * (u + self.slip_u[cell])
             wall = 1.5 * mean - 0.5 * self.slip_mean[cell]
-        self.slip_wall[r] = wall
         self.slip_u[cell] = u
         self.slip_mean[cell] = mean
         self.slip_gen[cell] = gen
+        return wall
 
     @ti.func
-    def _slip_velocity(self, cell, k, uw, r):
-        """The velocity a slip wall imposes on the links of the r-th band node: the wall's own (uw) along
-        the skin's normal (phi's gradient at the node; a plate's own normal), the node's fluid velocity
-        (slip_wall) along the skin, so that the wall takes no tangential stress."""
-        normal = ti.Vector.zero(ti.f32, self.dim)
+    def _slip_velocity(self, k, uw, gradient, fluid):
+        """The velocity a slip wall imposes on a link of a band node: the wall's own (uw) along the skin's
+        normal (phi's gradient at the node; a plate's own normal), the node's fluid velocity (`fluid`,
+        _slip_average) along the skin, so that the wall takes no tangential stress."""
+        normal = gradient
         if ti.cast(self.par[k, sh.P_KIND], ti.i32) == sh.PLATE:
             normal = self._plate_normal(k)
-        else:
-            normal = self._phi_gradient(cell)
         res = uw
         size = normal.norm()
         if size > 1e-6:
             normal /= size
-            rel = self.slip_wall[r] - uw
+            rel = fluid - uw
             res = uw + rel - rel.dot(normal) * normal
         return res
 
@@ -371,16 +367,16 @@ class SharpBoundary:
         return ti.min(self.count[which], self.capacity)
 
     @ti.func
-    def _root(self, cell, p0, c, f0, t1, f1):
+    def _root(self, near, p0, c, f0, t1, f1):
         """Where phi crosses zero on p0 + t c, t in (0, t1], from phi(p0) = f0 > 0 > phi(p0 + t1 c) = f1
-        (p0 the position of `cell`): the secant of the two, then two steps of Illinois regula falsi on the
-        phi of the pieces near the cell (phi is smooth on the scale of a cell, so the error is far below
-        a cell). Returns (t, the piece there)."""
+        (p0 a cell's position, `near` its mask of pieces): the secant of the two, then two steps of
+        Illinois regula falsi on the phi of those pieces (phi is smooth on the scale of a cell, so the
+        error is far below a cell). Returns (t, the piece there)."""
         a, fa, b, fb = 0.0, f0, t1, f1
         kb, side = -1, 0
         for _ in range(2):
             t = (a * fb - b * fa) / (fb - fa)
-            ft, kt = self._near_phi(cell, [p0[d] + t * c[d] for d in ti.static(range(self.dim))])
+            ft, kt = self._near_phi(near, [p0[d] + t * c[d] for d in ti.static(range(self.dim))])
             if ft < 0.0:
                 b, fb, kb = t, ft, kt
                 if side == -1:
@@ -393,7 +389,7 @@ class SharpBoundary:
                 side = 1
         t = (a * fb - b * fa) / (fb - fa)
         if kb < 0:  # every step landed outside: the piece at the far end
-            _, kb = self._near_phi(cell, [p0[d] + t1 * c[d] for d in ti.static(range(self.dim))])
+            _, kb = self._near_phi(near, [p0[d] + t1 * c[d] for d in ti.static(range(self.dim))])
         return t, kb
 
     # ----------------------------------------------------------------------------------- kernels
@@ -453,13 +449,8 @@ class SharpBoundary:
         for r in range(self._listed(1)):
             self._reset(f, p, ph, book, r)
         if ti.static(book):
-            for r, i in ti.ndrange(self._listed(0), (1, self.lattice.q)):
-                self._link(gen, r, i)
-            if ti.static(self.slip):
-                for r in range(self._listed(0)):
-                    self._slip_average(f, p, ph, gen, r)
-            for r, i in ti.ndrange(self._listed(0), (1, self.lattice.q)):
-                self._bounce(f, p, ph, r, i)
+            for r in range(self._listed(0)):
+                self._band_node(f, p, ph, gen, r)
             for r, i in ti.ndrange(self._listed(0), (1, self.lattice.q)):
                 v = self.links[r, i]
                 if v < 0.5 * NO_LINK:
@@ -516,7 +507,7 @@ class SharpBoundary:
         """Step 3 for the r-th solid node (and the momentum of a covered one, step 5)."""
         cell = self._cell(1, r)
         pf = self._pos(cell)
-        _, k = self._near_phi(cell, pf)
+        _, k = self._near_phi(self.near[cell], pf)
         if book != 0 and (self.mark[cell] & COVERED) != 0:
             _, j_old = self._moments(f, p, ph, cell)
             self._book(k, pf, j_old)
@@ -525,25 +516,57 @@ class SharpBoundary:
             self.st.store_at(f, self.ip, p, ph, i, cell, self._eq(i, 0.0, uw))
 
     @ti.func
-    def _link(self, gen, r, i):
-        """Link i of the r-th band node: q where it crosses the skin (NO_HIT: it does not) and hit =
-        2 piece + (the node behind, x - c_i, is fluid on the same side)."""
+    def _band_node(self, f: ti.template(), p, ph: ti.template(), gen, r):
+        """Steps 4 and 5 for the r-th band node: for each of its links that crosses the skin (`_link`), the
+        bounced population into `links` (written after all nodes are done) and the momentum exchanged."""
         cell = self._cell(0, r)
         pf = self._pos(cell)
-        phi_x = self.phi[cell]
+        near, phi_x = self.near[cell], self.phi[cell]
+        near_plate = (self.side[cell] & 3) != 0  # only then can a link from the cell cross a plate
+        gradient, fluid = ti.Vector.zero(ti.f32, self.dim), ti.Vector.zero(ti.f32, self.dim)
+        if ti.static(self.slip):
+            fluid = self._slip_average(f, p, ph, gen, cell)
+            gradient = self._phi_gradient(cell)
+        for i in range(1, self.lattice.q):
+            self.links[r, i] = NO_LINK
+            q, k, second = self._link(gen, cell, pf, near, phi_x, near_plate, i)
+            if q < 1.0:
+                ci = ti.cast(self._c(i), ti.f32)
+                xw = [pf[a] + q * ci[a] for a in ti.static(range(self.dim))]
+                uw = ti.Vector(sh.wall_velocity(self.par, k, xw))
+                if ti.static(self.slip):
+                    uw = self._slip_velocity(k, uw, gradient, fluid)
+                wall = -6.0 * self.w[i] * ci.dot(uw)
+                out = self.st.post_at(f, self.ip, p, ph, i, cell)
+                val = 0.0
+                if q >= 0.5:
+                    back = self.st.post_at(f, self.ip, p, ph, self.st.opp_table[i], cell)
+                    val = (out + (2.0 * q - 1.0) * back + wall) / (2.0 * q)
+                elif second == 1:
+                    behind = self.st.post_at(f, self.ip, p, ph, i, self._wrap(cell - self._c(i)))
+                    val = 2.0 * q * out + (1.0 - 2.0 * q) * behind + wall
+                else:  # no fluid node behind: plain bounce-back
+                    val = out + wall
+                self.links[r, i] = val
+                self._book(k, xw, ci * (out + val))
+
+    @ti.func
+    def _link(self, gen, cell, pf, near, phi_x, near_plate, i):
+        """Link i of a band node (its cell, position, mask of near pieces, phi, whether it lies beside a
+        plate): (q where it crosses the skin, at least 1e-4; NO_HIT: it does not), the piece there, and
+        whether the node behind, x - c_i, is fluid on the same side (1) or not (0)."""
         ci = ti.cast(self._c(i), ti.f32)
         y = self._wrap(cell + self._c(i))
         yf = self._pos(cell + self._c(i))
         here = (self.mark[y] >> CODE_BITS) == gen
         q, k = sh.NO_HIT, -1
-        near_plate = (self.side[cell] & 3) != 0  # only then can a link from the cell cross a plate
         if self._solid(y, gen):
-            q, k = self._root(cell, pf, ci, phi_x, 1.0, self.phi[y])
+            q, k = self._root(near, pf, ci, phi_x, 1.0, self.phi[y])
         elif here and phi_x + self.phi[y] < ci.norm():  # both ends fluid: a part thinner than the link?
             mid = [pf[a] + 0.5 * ci[a] for a in ti.static(range(self.dim))]
-            f_mid, _ = self._near_phi(cell, mid)
+            f_mid, _ = self._near_phi(near, mid)
             if f_mid < 0.0:
-                q, k = self._root(cell, pf, ci, phi_x, 0.5, f_mid)
+                q, k = self._root(near, pf, ci, phi_x, 0.5, f_mid)
         if near_plate:
             for j in range(self.n_pieces[None]):
                 if ti.cast(self.par[j, sh.P_KIND], ti.i32) == sh.PLATE:
@@ -558,37 +581,7 @@ class SharpBoundary:
             if not self._solid(z, gen) and not (near_plate and
                                                 self._crosses_plate(self._pos(cell - self._c(i)), pf)):
                 second = 1
-        self.q[r, i] = ti.max(q, 1.0e-4)
-        self.hit[r, i] = 2 * k + second
-
-    @ti.func
-    def _bounce(self, f: ti.template(), p, ph: ti.template(), r, i):
-        """Steps 4 and 5 for link i of the r-th band node: the bounced population into `links` (written
-        after all are computed) and the momentum exchanged."""
-        self.links[r, i] = NO_LINK
-        q = self.q[r, i]
-        if q < 1.0:
-            cell = self._cell(0, r)
-            pf = self._pos(cell)
-            ci = ti.cast(self._c(i), ti.f32)
-            k, second = self.hit[r, i] // 2, self.hit[r, i] % 2
-            xw = [pf[a] + q * ci[a] for a in ti.static(range(self.dim))]
-            uw = ti.Vector(sh.wall_velocity(self.par, k, xw))
-            if ti.static(self.slip):
-                uw = self._slip_velocity(cell, k, uw, r)
-            wall = -6.0 * self.w[i] * ci.dot(uw)
-            out = self.st.post_at(f, self.ip, p, ph, i, cell)
-            val = 0.0
-            if q >= 0.5:
-                back = self.st.post_at(f, self.ip, p, ph, self.st.opp_table[i], cell)
-                val = (out + (2.0 * q - 1.0) * back + wall) / (2.0 * q)
-            elif second == 1:
-                behind = self.st.post_at(f, self.ip, p, ph, i, self._wrap(cell - self._c(i)))
-                val = 2.0 * q * out + (1.0 - 2.0 * q) * behind + wall
-            else:  # no fluid node behind: plain bounce-back
-                val = out + wall
-            self.links[r, i] = val
-            self._book(k, xw, ci * (out + val))
+        return ti.max(q, 1.0e-4), k, second
 
     @ti.kernel
     def _shifted(self, field: ti.template(), off: ti.types.ndarray()):

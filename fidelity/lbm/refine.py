@@ -30,7 +30,9 @@ Order of one step of level l with a child: read the state the parent will collid
 interface region; step the parent; step the child (its ring holds time t); impose its ring at t + 1/2;
 restrict the child (its pre-collision state at t + 1) onto the parent; step the child again; impose its
 ring at t + 1. Forcing (the immersed boundary) belongs on the finest level, away from its ring; a hook
-called before every finest-level step applies it.
+called before every finest-level step applies it. Every level starts with `force_box = None` (its `force`
+field unread): a sweep that reads the field costs about 1.5x one that does not (bench/lbm_speed.py's
+force_everywhere), so the caller that forces a level names the box (the immersed boundary's, every step).
 
 Patch sizes: y and z get 2 (hi - lo) + 1 fine nodes; the x extent is rounded up to 4 k + 3 parent cells so
 that the fine grid's nx = 2 (hi - lo) + 2 is a multiple of 8 (the lane layout); its last x layer lies
@@ -108,6 +110,7 @@ class RefinedLBM:
         common = dict(lattice=lattice, collision=collision, smagorinsky=smagorinsky, check_every=check_every,
                       max_velocity=max_velocity, streaming=streaming)
         root = LBMSolver(shape, nu=nu, boundaries=boundaries, **common)
+        root.force_box = None  # no level reads `force` until a caller sets its force_box (module doc)
         self.dim = root.dim
         self.levels = [Level(root, None, None, np.zeros(self.dim), 1.0)]
         faces = bc.Boundaries.all("far_field", dim=self.dim, ambient_rho=boundaries.ambient_rho,

@@ -95,6 +95,28 @@ def test_uniform_flow_passes_the_interface_unchanged():
     assert refined.finest.steps == 24 and refined.steps == 12
 
 
+def test_no_level_reads_its_force_field_until_told_where():
+    """Every level starts with force_box None (refine.py: a sweep that reads the field costs ~1.5x): a
+    force left on the root changes nothing; once the root's force_box names the forced cells, it pushes
+    the fluid the way it pushes a plain solver's."""
+    def run(box):
+        refined = RefinedLBM((32, 24), lattice="D2Q9", nu=0.02, smagorinsky=0.1,
+                             patches=[((8, 6), (23, 17))])
+        assert all(level.solver.force_box is None for level in refined.levels)
+        refined.initialize()
+        force = np.zeros(refined.root.shape + (2,), np.float32)
+        force[2:6, 2:5] = (1e-4, 0.0)  # away from the patch
+        refined.root.force.from_numpy(force)
+        if box is not None:
+            refined.root.force_box = box
+        refined.step(3)
+        return refined.total_momentum()
+
+    np.testing.assert_array_equal(run(None), np.zeros(2))
+    pushed = run(((2, 2), (6, 5)))
+    assert pushed[0] == pytest.approx(3 * 12 * 1e-4, rel=1e-3)  # 3 steps x 12 cells x the force
+    assert abs(pushed[1]) < 1e-6  # fp32 round-off of the populations summed over the grid
+
 def test_patches_are_checked_and_rounded():
     assert round_patch((4, 4), (11, 12)) == ((4, 4), (11, 12))  # x span 7 = 4 k + 3 stays
     assert round_patch((4, 4), (12, 12)) == ((4, 4), (15, 12))  # 8 -> 11

@@ -19,11 +19,12 @@ level's stream/collide steps and "interface" (the transfers between levels and t
 On a GPU, kernel launches are asynchronous, so there the split
 between lbm and ib is indicative only.
 
-Overhead (issue 27's figure): the production sweep's MLUPS, measured in the same process right after the
-episodes (bench/lbm_speed.py's periodic box: D3Q19 128x96x32 or D2Q9 512x256, regularized + Smagorinsky,
-no force read), divided by the env's cell updates (all levels) per wall second: 1 would mean that the
-episode costs only its cell updates at the sweep's speed; everything else (smaller grids, the interface,
-the body boundary, MuJoCo, Python) makes it larger.
+Overhead (issue 27's figure): the production sweep's MLUPS (bench/lbm_speed.py's periodic box: D3Q19
+128x96x32 or D2Q9 512x256, regularized + Smagorinsky, no force read), measured in the same process right
+before and right after each preset's episodes (their mean; both are in the JSON, and on a shared VM whose
+speed drifts their spread says by how much it moved meanwhile), divided by the env's cell updates (all
+levels) per wall second: 1 would mean that the episode costs only its cell updates at the sweep's speed;
+everything else (smaller grids, the interface, the body boundary, MuJoCo, Python) makes it larger.
 """
 
 from __future__ import annotations
@@ -98,8 +99,10 @@ def measure(preset: str, lattice: str, body: str, episodes: int = 3, seed: int =
         level.solver.check()
     for sign in (1, -1):  # (the next reset re-initializes the fluid)
         physics.fluid.shift((sign,) + (0,) * (physics.dim - 1))
+    before = production_sweep_mlups(lattice)  # the machine's speed right before and after the episodes
     runs = sorted((episode(env, rng, seed + k) for k in range(episodes)),
                   key=lambda r: r["wall_per_physical_s"])
+    after = production_sweep_mlups(lattice)
     out = dict(runs[len(runs) // 2])  # the median episode
     out.update(range_wall_per_physical_s=[runs[0]["wall_per_physical_s"], runs[-1]["wall_per_physical_s"]],
                episodes=episodes, lattice=lattice, dx_m=physics.units.dx,
@@ -111,7 +114,8 @@ def measure(preset: str, lattice: str, body: str, episodes: int = 3, seed: int =
                markers=physics.ib.n if physics.ib is not None else 0,
                physics_dt_s=physics.physics_dt,
                sharp_cells=dict(zip(("band", "solid", "refilled"), physics.sharp.counts, strict=True))
-               if physics.sharp is not None else {}, lbm_substeps=physics.substeps)
+               if physics.sharp is not None else {}, lbm_substeps=physics.substeps,
+               production_sweep_mlups_before_after=[before, after])
     env.close()
     return out
 
@@ -137,15 +141,13 @@ def main(argv=None) -> int:
     results = {}
     for preset in args.preset or ["cpu", "fine", "refined"]:
         for spec, (body, options) in specs.items():
-            results[f"{preset}:{spec}"] = measure(preset, args.lattice, body, args.episodes, **options)
-    sweep = production_sweep_mlups(args.lattice)
-    print(f"production sweep ({args.lattice}, bench/lbm_speed.py's box, same process): {sweep:.0f} MLUPS")
-    for key, r in results.items():
-        updates_per_physical_s = r["cell_updates_per_physics_step"] / r["physics_dt_s"]
-        r["env_mlups_wall"] = updates_per_physical_s / r["wall_per_physical_s"] / 1e6
-        r["production_sweep_mlups"] = sweep
-        r["overhead"] = sweep / r["env_mlups_wall"]
-        report(*key.split(":", 1), r)
+            r = measure(preset, args.lattice, body, args.episodes, **options)
+            updates_per_physical_s = r["cell_updates_per_physics_step"] / r["physics_dt_s"]
+            r["env_mlups_wall"] = updates_per_physical_s / r["wall_per_physical_s"] / 1e6
+            r["production_sweep_mlups"] = float(np.mean(r["production_sweep_mlups_before_after"]))
+            r["overhead"] = r["production_sweep_mlups"] / r["env_mlups_wall"]
+            results[f"{preset}:{spec}"] = r
+            report(preset, spec, r)
     print(f"load average {os.getloadavg()[0]:.2f} (2-core machine: > 0.5 means other work shared the cores)")
     if args.json:
         print(json.dumps(results))
@@ -164,7 +166,8 @@ def report(preset: str, label: str, r: dict) -> None:
           f"{r['wall_per_physical_s']:.3f} s wall per physical s (median of {r['episodes']}, range "
           f"{r['range_wall_per_physical_s'][0]:.3f}-{r['range_wall_per_physical_s'][1]:.3f})  [{parts}]  "
           f"fluid [{levels}]  LBM {r['lbm_mlups']:.0f} MLUPS; env {r['env_mlups_wall']:.1f} cell-update "
-          f"MLUPS per wall s, overhead {r['overhead']:.1f} (sweep {r['production_sweep_mlups']:.0f})",
+          f"MLUPS per wall s, overhead {r['overhead']:.1f} (production sweep "
+          f"{'/'.join(f'{v:.0f}' for v in r['production_sweep_mlups_before_after'])} MLUPS before/after)",
           flush=True)
 
 

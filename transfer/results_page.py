@@ -152,7 +152,9 @@ def header(arms: list[Arm], command: str, out: Path) -> list[str]:
         f"seed {protocol['seed']}, "
         f"start heading +x ± {protocol['heading_jitter_deg']:g}°, {protocol['steady_window_s']:g} s steady "
         f"window; LBM options `{json.dumps(lbm)}`; evaluation wall time {wall / 60:.0f} min in all. "
-        "Definitions: docs/evaluation.md; full per-direction tables in each arm's report.md.",
+        "Definitions: docs/evaluation.md; full per-direction tables in each arm's report.md. Rerun by the "
+        "code that wrote them, every number here comes back bit for bit; how far a later change of the LBM "
+        "code at fp32 round-off moves the LBM rows: docs/evaluation.md, Reproducibility.",
         "",
     ]
     for arm in arms:

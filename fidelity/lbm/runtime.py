@@ -30,7 +30,8 @@ def init(arch: str = "cpu", threads: int | None = None, seed: int = 0, debug: bo
     """Initialise Taichi once; returns the backend actually in use ("x64", "cuda", ...).
 
     arch: "cpu" (default), "cuda", "vulkan", "metal", or "auto" (the first GPU backend present, else CPU).
-    threads: CPU threads (default: `set_default_threads`'s, else all cores). seed: Taichi's random seed
+    threads: CPU threads (default: `set_default_threads`'s, else one per CPU the process may use: Taichi's
+    own default counts every core of the machine, even under `taskset -c 0`). seed: Taichi's random seed
     (the fluid kernels use no randomness and no order-dependent atomic sums, so CPU runs are
     bit-reproducible).
     pin_threads: pin Taichi's CPU threads to distinct cores (module doc); default: when Taichi uses all the
@@ -52,6 +53,8 @@ def init(arch: str = "cpu", threads: int | None = None, seed: int = 0, debug: bo
     if "TI_OFFLINE_CACHE_FILE_PATH" not in os.environ:  # Taichi reads the variable itself
         kwargs["offline_cache_file_path"] = str(CACHE_DIR)
     threads = _default_threads[0] if threads is None else threads
+    if threads is None:
+        threads = _affinity_threads()
     if threads is not None:
         kwargs["cpu_max_num_threads"] = int(threads)
     started = _thread_ids()
@@ -132,6 +135,16 @@ def _thread_ids() -> set[int]:
         return {int(t) for t in os.listdir("/proc/self/task")}
     except OSError:
         return set()
+
+
+def _affinity_threads() -> int | None:
+    """The number of CPUs the process may use where that is fewer than the machine's (taskset, a cpuset),
+    else None. More Taichi threads than CPUs time-share them: one `"refined"` env pinned to one core ran
+    14.4 s per physical second with 1 thread and 15.8 s with Taichi's 2 (2026-12-25, 3 episodes each)."""
+    if not hasattr(os, "sched_getaffinity"):
+        return None
+    allowed = len(os.sched_getaffinity(0))
+    return allowed if allowed < (os.cpu_count() or allowed) else None
 
 
 def _should_pin(pin_threads: bool | None, threads: int | None) -> bool:

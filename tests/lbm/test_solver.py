@@ -357,6 +357,20 @@ def test_taichi_threads_are_pinned_to_distinct_cpus():
     assert len(single) >= 2
 
 
+@pytest.mark.skipif(not hasattr(os, "sched_getaffinity") or len(os.sched_getaffinity(0)) < 2,
+                    reason="CPU affinity is Linux-only, and one CPU is the machine's own default")
+def test_taichi_starts_one_thread_per_cpu_the_process_may_use():
+    """Under a one-CPU affinity (`taskset -c 0`: the fine-tunes' one-core runs) runtime.init starts one Taichi
+    thread, not Taichi's default of one per core of the machine."""
+    cpu = min(os.sched_getaffinity(0))
+    code = (f"import os; os.sched_setaffinity(0, {{{cpu}}}); import taichi as ti; "
+            "from fidelity.lbm import runtime; runtime.init('cpu'); "
+            "print(ti.lang.impl.current_cfg().cpu_max_num_threads)")
+    done = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=120)
+    assert done.returncode == 0, done.stderr[-2000:]
+    assert done.stdout.split()[-1] == "1"
+
+
 def test_auto_arch_falls_back_to_the_cpu_without_crashing():
     """arch="auto" (the "gpu" preset) on a machine without a GPU backend runs on the CPU; Taichi's own
     ti.gpu list probes OpenGL, which segfaulted on this headless VM."""
